@@ -29,6 +29,7 @@ class Task:
     scene: str                       # scene file or built-in name
     run_dir: Path
     overrides: tuple[str, ...] = ()
+    args: tuple[str, ...] = ()       # further ``liggchem run`` options, e.g. ("--stage1-cache", DIR)
 
 
 def finished(run_dir: Path) -> bool:
@@ -54,6 +55,7 @@ def run_many(tasks: list[Task], jobs: int = 2, log: TextIO | None = sys.stderr) 
         cmd = [sys.executable, "-m", "liggchem", "run", task.scene, "--out", str(task.run_dir), "--quiet"]
         for o in task.overrides:
             cmd += ["--set", o]
+        cmd += list(task.args)
         t0 = time.monotonic()
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
@@ -64,3 +66,18 @@ def run_many(tasks: list[Task], jobs: int = 2, log: TextIO | None = sys.stderr) 
 
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         list(pool.map(one, tasks))
+
+
+def run_in_waves(tasks: list[Task], groups: list[object], jobs: int = 2, log: TextIO | None = sys.stderr) -> None:
+    """Run the first task of every group, then all the others.
+
+    With a stage-1 cache (:mod:`liggchem.stage1`), tasks of one group share a consolidated
+    state: the first wave consolidates each group once, the second starts from the cache.
+    """
+    seen: set[object] = set()
+    first, rest = [], []
+    for task, group in zip(tasks, groups):
+        (rest if group in seen else first).append(task)
+        seen.add(group)
+    run_many(first, jobs=jobs, log=log)
+    run_many(rest, jobs=jobs, log=log)

@@ -41,6 +41,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--np", type=int, default=None, help="MPI ranks for LIGGGHTS (overrides engine.np)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.add_argument("--jobs", type=int, default=2, help="sweep points run at a time (default 2)")
+    r.add_argument("--stage1-cache", type=Path, default=None, metavar="DIR",
+                   help="reuse consolidated states stored in DIR, and store new ones there (micp scenes)")
     r.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
                    help="continue the run in RUN_DIR from its last checkpoint (its own scene; --np may change)")
 
@@ -137,17 +139,18 @@ def _dispatch(args) -> int:
         from .driver import Progress, default_run_dir, resume, run
 
         if args.resume is not None:
-            if args.scene is not None or args.overrides or args.out is not None:
-                raise InputError("--resume", str(args.resume),
-                                 "no scene, --set or --out with it (a resumed run keeps its scene and directory)")
+            if args.scene is not None or args.overrides or args.out is not None or args.stage1_cache is not None:
+                raise InputError("--resume", str(args.resume), "no scene, --set, --out or --stage1-cache with it "
+                                 "(a resumed run keeps its scene and directory)")
             summary = resume(args.resume, progress=Progress(None if args.quiet else sys.stderr), np_ranks=args.np)
             _print_summary(summary)
             return 0
         points = _points(args)
         out = args.out or default_run_dir(points[0].scene)
         if len(points) > 1:
-            return _run_sweep(points, out, args.jobs)
-        summary = run(points[0].scene, out, progress=Progress(None if args.quiet else sys.stderr))
+            return _run_sweep(points, out, args.jobs, args.stage1_cache)
+        summary = run(points[0].scene, out, progress=Progress(None if args.quiet else sys.stderr),
+                      stage1_cache=args.stage1_cache)
         _print_summary(summary)
         return 0
     if args.cmd == "jobscript":
@@ -203,10 +206,14 @@ def _dispatch(args) -> int:
     raise AssertionError(args.cmd)  # pragma: no cover
 
 
-def _run_sweep(points, out: Path, jobs: int) -> int:
-    """Run the points of a sweep in parallel, one run directory each, under ``out``."""
-    from .batch import Task, run_many
+def _run_sweep(points, out: Path, jobs: int, stage1_cache: Path | None = None) -> int:
+    """Run the points of a sweep in parallel, one run directory each, under ``out``.
+
+    With a stage-1 cache, one point of every distinct consolidation runs first.
+    """
+    from .batch import Task, run_in_waves, run_many
     from .scene import to_toml
+    from .stage1 import group
 
     out = Path(out).absolute()
     try:
@@ -217,8 +224,12 @@ def _run_sweep(points, out: Path, jobs: int) -> int:
     for p in points:
         path = out / f"point-{p.index:03d}.toml"
         path.write_text(to_toml(p.scene))
-        tasks.append(Task(f"point {p.index} {p.values}", str(path), out / f"point-{p.index:03d}"))
-    run_many(tasks, jobs=jobs)
+        extra = ("--stage1-cache", str(Path(stage1_cache).absolute())) if stage1_cache else ()
+        tasks.append(Task(f"point {p.index} {p.values}", str(path), out / f"point-{p.index:03d}", args=extra))
+    if stage1_cache:
+        run_in_waves(tasks, [group(p.scene) for p in points], jobs=jobs)
+    else:
+        run_many(tasks, jobs=jobs)
     print(f"{len(points)} sweep points finished in {out}")
     return 0
 

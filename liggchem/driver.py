@@ -49,6 +49,7 @@ from .errors import EngineError, OutputError
 from .results import Results
 from .scene import Scene, check_consistency, load, to_toml
 from .specimen import generate
+from .stage1 import Stage1Cache, key as stage1_key
 
 
 @dataclass
@@ -191,11 +192,13 @@ class _Session:
 
 def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
         chemistry: chembase.Chemistry | None = None,
-        engine_hook: Callable[[Engine], None] | None = None) -> RunSummary:
+        engine_hook: Callable[[Engine], None] | None = None,
+        stage1_cache: Path | None = None) -> RunSummary:
     """Run a scene end to end into ``run_dir`` (which must be new or empty).
 
     ``engine_hook`` is called with the started engine (tests use it to inject
-    failures).
+    failures). ``stage1_cache``: a directory of consolidated states (:mod:`liggchem.stage1`);
+    a two-session model starts from a stored state with the same stage-1 input, or stores its own.
     """
     progress = progress or Progress()
     derived = check_consistency(scene)
@@ -234,16 +237,33 @@ def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
     consolidated = False
     stage1_steps = 0
     stage1 = None
+    cache = cache_key = None
+    if stage1_cache is not None:
+        if chem.restarts_engine:
+            cache = Stage1Cache(stage1_cache, (deckmod.CONSOLIDATION_SAMPLES, *chem.consolidated_outputs))
+            cache_key = stage1_key(deck.files, chem.consolidated_commands(), session.engine.profile)
+        else:
+            progress.say(f"stage-1 cache not used: model '{scene.chemistry.model}' keeps one engine session from "
+                         "consolidation to shear, so it consolidates (only micp starts from a stored state)",
+                         force=True)
     with _guard(session):
         engine = session.engine
-        engine.start()
-        results.set_attrs({"liggghts_version": engine.version or "unknown"})
+        cached = cache.fetch(cache_key, run_dir, "log.stage1-cached.liggghts") if cache else None
+        if cached is None:
+            engine.start()
+            results.set_attrs({"liggghts_version": engine.version or "unknown"})
         if engine_hook is not None:
             engine_hook(engine)
-        progress.say(f"{scene.name}: {n} grains, dt {derived.timestep:.3g} s, generated e = "
-                     f"{specimen.void_ratio:.3f}; consolidating to {scene.consolidation.stress:g} Pa", force=True)
-        engine.batch([f"include {deckmod.SETUP}"], chunk="set-up")
-        lines = engine.batch([f"include {deckmod.CONSOLIDATE}"], chunk="stage 1 (consolidation)")
+        if cached is None:
+            progress.say(f"{scene.name}: {n} grains, dt {derived.timestep:.3g} s, generated e = "
+                         f"{specimen.void_ratio:.3f}; consolidating to {scene.consolidation.stress:g} Pa", force=True)
+            engine.batch([f"include {deckmod.SETUP}"], chunk="set-up")
+            lines = engine.batch([f"include {deckmod.CONSOLIDATE}"], chunk="stage 1 (consolidation)")
+        else:
+            progress.say(f"{scene.name}: {n} grains; consolidated state {cache_key} from the stage-1 cache "
+                         f"{cache.root}", force=True)
+            lines = cached
+        results.set_attrs({"stage1_cache_key": cache_key or "", "stage1_from_cache": cached is not None})
         done = [line.split() for line in lines if line.startswith("LIGGCHEM_CONSOLIDATED")]
         stage1_steps = int(done[-1][1]) if done else 0
         consolidated = bool(done) and float(done[-1][2]) > 0.5
@@ -259,7 +279,12 @@ def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
         setup_file, shear_file = deckmod.SETUP, deckmod.SHEAR
         if chem.restarts_engine:
             # MICP: bonds exist only from read_data, so the consolidated state goes to a second session.
-            lines = engine.batch(chem.consolidated_commands(), chunk="consolidated state")
+            if cached is None:
+                stage1_lines = lines + engine.batch(chem.consolidated_commands(), chunk="consolidated state")
+                lines = stage1_lines
+                if cache is not None and consolidated:  # an unconverged state is not worth reusing
+                    engine.close()  # the log is complete before it is stored
+                    cache.store(cache_key, run_dir, stage1_lines, "log.liggghts")
             from .chemistry.cement import TreatmentContext
 
             treatment = chem.treat(TreatmentContext(run_dir, scene, derived, specimen, results, lines))
@@ -269,6 +294,8 @@ def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
             engine = session.engine = Engine(profile_for(scene), cwd=run_dir, log_path=run_dir / treatment.log_name,
                                              on_line=progress.engine_line)
             engine.start()
+            if cached is not None:
+                results.set_attrs({"liggghts_version": engine.version or "unknown"})
             engine.batch(treatment.commands, chunk="treatment (bonded set-up and settling)")
             setup_file, shear_file = deckmod.BONDED_SETUP, treatment.shear_file
         lines = engine.batch([f"include {shear_file}"], chunk="stage 2 set-up")

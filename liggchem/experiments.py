@@ -25,7 +25,13 @@ import pandas as pd
 
 from . import macro
 from .errors import InputError, OutputError
-from .batch import Task, run_many
+from .batch import Task, run_in_waves
+from .chemistry import base as chembase
+from .scene import load
+from .stage1 import group as stage1_group
+
+STAGE1_CACHE = "stage1-cache"
+"""Consolidated states shared by the runs of a set (``liggchem run --stage1-cache``)."""
 from .results import read_attrs
 
 
@@ -76,10 +82,16 @@ def run_set(name: str, out: Path, jobs: int = 2, seeds: list[int] | None = None,
     except OSError as exc:
         raise OutputError(f"cannot create {out}: {exc.strerror or exc}") from None
     seed_list: list[int | None] = list(seeds) if seeds else [None]
-    tasks = [Task(f"{case.label} (seed {seed})", case.scene, case_dir(out, case, seed),
-                  (*case.overrides, *(overrides or []), *([f"cell.seed={seed}"] if seed is not None else [])))
-             for seed in seed_list for case in SETS[name]]
-    run_many(tasks, jobs=jobs, log=log)
+    tasks, groups = [], []
+    for seed in seed_list:
+        for case in SETS[name]:
+            sets = (*case.overrides, *(overrides or []), *([f"cell.seed={seed}"] if seed is not None else []))
+            scene = load(case.scene, list(sets))
+            reuse = chembase.for_scene(scene).restarts_engine  # two-session models start from a stored state
+            tasks.append(Task(f"{case.label} (seed {seed})", case.scene, case_dir(out, case, seed), sets,
+                              ("--stage1-cache", str(out / STAGE1_CACHE)) if reuse else ()))
+            groups.append(stage1_group(scene) if reuse else len(groups))
+    run_in_waves(tasks, groups, jobs=jobs, log=log)
     table = summarise(name, out, seed_list)
     table.to_csv(out / "summary.csv", index=False)
     draw(name, out, seed_list)
@@ -147,6 +159,7 @@ def summarise_micp(out: Path, seeds: list[int | None]) -> pd.DataFrame:
                 "growth": float(ch.get("spring_growth", np.nan)),
                 "porosity_consolidated": float(phi[-1]),
                 "consolidation_steps": int(cons.get("steps", -1)),
+                "stage1_from_cache": bool(attrs.get("stage1_from_cache", False)),
                 "peak_q_kPa": t["q_Pa"].iloc[i] / 1e3,
                 "eps_a_at_peak_pct": 100 * eps.iloc[i],
                 "residual_q_kPa": float(tail.mean()) / 1e3,

@@ -63,6 +63,8 @@ class Chemistry:
     #: ``consolidated_commands()`` and ``treat(TreatmentContext) -> Treatment``
     #: (see :mod:`liggchem.chemistry.cement`).
     restarts_engine: bool = False
+    #: files ``consolidated_commands()`` writes into the run directory (what a stage-1 cache keeps)
+    consolidated_outputs: tuple[str, ...] = ()
 
     def deck_options(self) -> dict[str, Any]:
         """Extra deck context (atom style, bonds, ...) the model needs."""

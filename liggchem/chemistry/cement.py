@@ -220,6 +220,7 @@ class CementChemistry(Chemistry):
 
     name = "micp"
     restarts_engine = True
+    consolidated_outputs = (CONSOLIDATED_DATA,)
     contact_keywords = None  # the first (unbonded) session reads no contact data
 
     def __init__(self, scene: Scene, derived: Derived | None = None):

@@ -1,0 +1,105 @@
+"""The stage-1 cache: a consolidated state reused by a later run with the same stage-1 input."""
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import needs_liggghts, small_scene_overrides
+from liggchem import driver, macro
+from liggchem.chemistry.cement import CONSOLIDATED_DATA
+from liggchem.deck import build
+from liggchem.driver import Progress
+from liggchem.engine import Profile
+from liggchem.scene import derive, load
+from liggchem.stage1 import Stage1Cache, group, key
+from liggchem.specimen import generate
+
+MICP = small_scene_overrides(n=80, strain=0.004) + [
+    "consolidation.stress=1e5", "shear.confining_stress=1e5", "consolidation.vel_max=0.05",
+    "consolidation.rest_ratio=1e-3", 'chemistry.model="micp"', "micp.chemical_duration=0",
+    "micp.settle_steps=500"]
+
+
+def _files(overrides):
+    scene = load(None, overrides)
+    c = scene.cell
+    specimen = generate(c.n_grains, c.d_min, c.d_max, c.void_ratio, c.aspect, c.seed)
+    return build(scene, specimen, derive(scene)).files
+
+
+def test_key_follows_the_stage1_input_and_ignores_comments_and_later_stages():
+    base = _files(MICP)
+    k = key(base, ["write_data x"], Profile())
+    assert len(k) == 32
+    assert key(_files(MICP + ["micp.t_treat=86400", "shear.axial_strain_end=0.01"]), ["write_data x"],
+               Profile()) == k  # treatment and shear do not touch stage 1
+    renamed = dict(base)
+    renamed["in.setup"] = "# another scene name\n" + base["in.setup"]
+    assert key(renamed, ["write_data x"], Profile()) == k
+    assert key(_files(MICP + ["consolidation.stress=2e5"]), ["write_data x"], Profile()) != k
+    assert key(_files(MICP + ["cell.seed=7"]), ["write_data x"], Profile()) != k
+    assert key(base, ["write_data y"], Profile()) != k
+    assert key(base, ["write_data x"], Profile(np=2)) != k
+
+
+def test_group_separates_stage1_settings_only():
+    a, b = load(None, MICP), load(None, MICP + ["micp.t_treat=86400"])
+    assert group(a) == group(b)
+    assert group(a) != group(load(None, MICP + ["consolidation.friction=0.5"]))
+
+
+def test_store_is_atomic_and_keeps_the_first_entry(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "a.txt").write_text("first")
+    cache = Stage1Cache(tmp_path / "cache", ("a.txt",))
+    cache.store("k1", run, ["LIGGCHEM_CONSOLIDATED 10 1"], "log.liggghts")
+    (run / "a.txt").write_text("second")
+    cache.store("k1", run, ["other"], "log.liggghts")
+    out = tmp_path / "out"
+    out.mkdir()
+    assert cache.fetch("k1", out, "log.x") == ["LIGGCHEM_CONSOLIDATED 10 1"]
+    assert (out / "a.txt").read_text() == "first"
+    assert cache.fetch("missing", out, "log.x") is None
+    assert not [p for p in (tmp_path / "cache").iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+@pytest.mark.engine
+@needs_liggghts
+def test_a_cached_state_gives_the_run_that_consolidates_by_itself(tmp_path):
+    cache = tmp_path / "cache"
+    first = driver.run(load(None, MICP), tmp_path / "first", progress=Progress(None), stage1_cache=cache)
+    later = MICP + ["micp.t_treat=86400"]
+    hit = driver.run(load(None, later), tmp_path / "hit", progress=Progress(None), stage1_cache=cache)
+    own = driver.run(load(None, later), tmp_path / "own", progress=Progress(None))
+    attrs = {}
+    for name in ("first", "hit", "own"):
+        with h5py.File(tmp_path / name / "results.h5") as f:
+            attrs[name] = dict(f.attrs)
+    assert not attrs["first"]["stage1_from_cache"] and attrs["hit"]["stage1_from_cache"]
+    assert not attrs["own"]["stage1_from_cache"]
+    assert attrs["hit"]["stage1_cache_key"] == attrs["first"]["stage1_cache_key"]
+    assert len(list(cache.iterdir())) == 1
+    assert (tmp_path / "hit" / CONSOLIDATED_DATA).read_bytes() == (tmp_path / "own" / CONSOLIDATED_DATA).read_bytes()
+    assert hit.consolidation_steps == own.consolidation_steps == first.consolidation_steps > 0
+    assert hit.porosity_consolidated == own.porosity_consolidated
+    a = macro.read_macro_csv(tmp_path / "hit" / "macro.csv")
+    b = macro.read_macro_csv(tmp_path / "own" / "macro.csv")
+    assert len(a) == len(b) > 3
+    np.testing.assert_array_equal(a["q_Pa"].to_numpy(), b["q_Pa"].to_numpy())
+    np.testing.assert_array_equal(a["eps_vol"].to_numpy(), b["eps_vol"].to_numpy())
+
+
+@pytest.mark.engine
+@needs_liggghts
+def test_a_one_session_model_says_it_does_not_use_the_cache(tmp_path):
+    lines = []
+
+    class Capture(Progress):
+        def say(self, text, force=False):
+            lines.append(text)
+
+    scene = load(None, small_scene_overrides(n=60, strain=0.001))
+    driver.run(scene, tmp_path / "run", progress=Capture(None), stage1_cache=tmp_path / "cache")
+    assert any("stage-1 cache not used" in line and "'none'" in line for line in lines)
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
