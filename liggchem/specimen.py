@@ -19,6 +19,8 @@ Neighbour pairs come from scipy's cKDTree.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
@@ -218,21 +220,31 @@ def write_data(
     return "\n".join(lines) + "\n"
 
 
+WALL_MIN_ANGLE_DEG = 0.5
+"""Smallest triangle angle of a wall mesh. LIGGGHTS 3.8.0 refuses a mesh with an angle below
+0.256 deg ("Bad mesh", its default curvature), which a 40,000-grain cell's long, one-grain-thick
+walls reach with two triangles; such walls are cut into segments along their span."""
+
+
 def wall_stl(axis: int, position: float, span: tuple[float, float], z_half: float, normal_sign: int) -> str:
-    """ASCII STL of a rectangular wall (two triangles) in the plane x_axis = position.
+    """ASCII STL of a rectangular wall in the plane x_axis = position.
 
     ``span`` is the extent along the other in-plane axis, ``z_half`` the half
     extent out of plane. ``normal_sign`` orients the facet normal (cosmetic
-    for LIGGGHTS, which contacts both faces).
+    for LIGGGHTS, which contacts both faces). Two triangles, or two per segment when the
+    wall is so long that a triangle's smallest angle would be below WALL_MIN_ANGLE_DEG.
     """
     a, b = span
-    if axis == 0:
-        corners = [(position, a, -z_half), (position, b, -z_half), (position, b, z_half), (position, a, z_half)]
-        normal = (normal_sign, 0, 0)
-    else:
-        corners = [(a, position, -z_half), (b, position, -z_half), (b, position, z_half), (a, position, z_half)]
-        normal = (0, normal_sign, 0)
-    tris = [(corners[0], corners[1], corners[2]), (corners[0], corners[2], corners[3])]
+    segments = max(1, math.ceil((b - a) * math.tan(math.radians(WALL_MIN_ANGLE_DEG)) / (2 * z_half) - 1e-9))
+    cuts = [a + (b - a) * k / segments for k in range(segments)] + [b]
+    tris = []
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        if axis == 0:
+            corners = [(position, lo, -z_half), (position, hi, -z_half), (position, hi, z_half), (position, lo, z_half)]
+        else:
+            corners = [(lo, position, -z_half), (hi, position, -z_half), (hi, position, z_half), (lo, position, z_half)]
+        tris += [(corners[0], corners[1], corners[2]), (corners[0], corners[2], corners[3])]
+    normal = (normal_sign, 0, 0) if axis == 0 else (0, normal_sign, 0)
     out = ["solid wall"]
     for tri in tris:
         out.append(f"  facet normal {normal[0]} {normal[1]} {normal[2]}")

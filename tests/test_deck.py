@@ -133,3 +133,21 @@ def test_material_matrices_are_exact_at_class_values():
     line = property_matrix_command("m_kn", "kn", kn)
     assert line.startswith("fix m_kn all property/global kn peratomtypepair 4 ")
     assert len(line.split()) == 7 + 16
+
+
+def test_long_walls_are_cut_so_that_no_triangle_is_too_thin_for_liggghts():
+    import math
+
+    from liggchem.specimen import WALL_MIN_ANGLE_DEG, wall_stl
+
+    for span, z_half, expected in (((0.0, 0.12), 0.55e-3, 1), ((-0.2, 0.33), 0.55e-3, 5)):
+        text = wall_stl(0, 0.01, span, z_half, 1)
+        v = [tuple(map(float, line.split()[1:])) for line in text.splitlines() if "vertex" in line]
+        tris = [v[k:k + 3] for k in range(0, len(v), 3)]
+        assert len(tris) == 2 * expected
+        ys = sorted({p[1] for p in v})
+        assert ys[0] == span[0] and ys[-1] == span[1]  # the segments cover the wall's span
+        for a, b, c in tris:
+            sides = sorted(math.dist(p, q) for p, q in ((a, b), (b, c), (c, a)))
+            smallest = math.degrees(math.asin(sides[0] / sides[2]))  # right triangles
+            assert smallest >= WALL_MIN_ANGLE_DEG - 1e-9
