@@ -478,14 +478,15 @@ def _shear(session: _Session, derived, chem: chembase.Chemistry, ctx: chembase.S
                  f"(steps {step}-{step + steps})")
         t0 = time.monotonic()
         state = chem.state_columns()
+        events = chem.within_chunk(step, steps)
         if seed is not None:  # the first steps after a restart re-seed the lateral servos' integral
             k = min(SEED_STEPS, steps)
             engine.batch([*_seed_targets(seed, k), f"run {k}", *_seed_targets(seed, 0)], chunk=label)
             if steps > k:
-                engine.run(steps - k, setup=False, chunk=label)
+                _run_chunk(engine, steps - k, False, [(o - k, c) for o, c in events if o > k], label)
             seed = None
         else:
-            engine.run(steps, setup=st.setup, chunk=label)
+            _run_chunk(engine, steps, st.setup, events, label)
         step += steps
         end_commands = chem.chunk_end_commands(ctx, step) + _snapshot(
             scene, st.chunks_done + 1, st.remaining - steps, contact_keywords)
@@ -538,6 +539,19 @@ def _shear(session: _Session, derived, chem: chembase.Chemistry, ctx: chembase.S
             progress.say(f"shear  {st.chunks_done}/{st.n_chunks}  eps_a {100 * last['eps_axial']:6.3f}%  "
                          f"q {last['q_Pa'] / 1e6:7.4f} MPa  eps_v {100 * last['eps_vol']:6.3f}%  "
                          f"{rate:7.0f} steps/s  ETA {eta:5.0f} s", force=st.remaining == 0)
+
+
+def _run_chunk(engine: Engine, steps: int, setup: bool, events: list[tuple[int, list[str]]], label: str) -> None:
+    """``steps`` steps, split where the model sends commands inside the chunk (the first segment
+    carries the set-up if one is due; the others continue with ``pre no post no``)."""
+    done = 0
+    for offset, commands in sorted(events, key=lambda e: e[0]):
+        if not done < offset < steps:
+            continue
+        engine.run(offset - done, setup=setup, chunk=label)
+        engine.batch(commands, chunk=label)
+        setup, done = False, offset
+    engine.run(steps - done, setup=setup, chunk=label)
 
 
 def _checkpoint(session: _Session, chem: chembase.Chemistry, label: str) -> ckpt.Manifest:

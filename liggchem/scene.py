@@ -237,6 +237,8 @@ class Micp(_Section):
     shear_stiffness: bool = Field(True, description="represent the bond shear stiffness on cemented contacts")
     cemented_friction: float = Field(1.0, ge=0, description="friction between two cemented grains")
     settle_steps: int = Field(2000, ge=0, description="steps of settling at sigma0 after the treatment")
+    release_steps: int = Field(0, ge=0, description="steps over which a broken bond's stiffness falls to 0 "
+                               "(in RELEASE_STAGES equal steps; 0: at once)")
 
     @model_validator(mode="after")
     def _clock(self):

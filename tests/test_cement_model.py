@@ -122,6 +122,68 @@ def test_strength_ratios_are_signed_stress_over_strength_of_intact_bonds():
     assert m.strength_ratios(fn, fs) == pytest.approx((0.0, 0.0, 1.0))
 
 
+def test_bond_approach_ends_the_next_chunk_when_the_nearest_bond_reaches_its_strength():
+    from liggchem.coupling import next_chunk_steps
+
+    m = _chain(_model("micp.tensile_strength=1e6", "micp.shear_strength=1e6"), n=4)
+    area = 2 * m.radius * m.thickness
+    tol = 0.05
+    # load ratios 0.2, 0.5, 0.9 after a chunk of 1000 steps from settled (0): the third bond gains
+    # 0.9 per chunk with 0.15 to go to 1 + tol, so it reaches 1 + tol in 1000 * 0.15 / 0.9 steps
+    ratio = m.load_ratios(np.array([0.2, 0.5, 0.9]) * 1e6 * area, np.array([0.0, 0.1, 0.0]) * 1e6 * area)
+    assert ratio == pytest.approx([0.2, 0.5, 0.9])
+    change = m.approach_change(ratio, tol)
+    assert change == pytest.approx(tol * 0.9 / 0.15)
+    assert next_chunk_steps(1000, change, tol, 10, 10**6) == 500  # at most halved per chunk
+    assert next_chunk_steps(1000, change, tol, 100, 10**6) == 500
+    m.load_ratio = ratio
+    steady = m.approach_change(ratio, tol)  # nothing rose: no bond nears failure
+    assert steady == 0.0 and next_chunk_steps(1000, steady, tol, 10, 10**6) == 2000
+    m.intact[2] = False  # a broken bond no longer limits the chunk
+    slow = m.approach_change(np.array([0.25, 0.5, 5.0]), tol)
+    assert slow == pytest.approx(tol * 0.05 / 0.8)
+    over = m.approach_change(np.array([0.2, 1.2, 0.0]), tol)  # an overloaded intact bond: margin floored at tol
+    assert over == pytest.approx(tol * 0.7 / tol)
+
+
+def test_broken_bonds_release_over_the_ramp_then_carry_nothing():
+    m = _chain(_model("micp.release_steps=1000", "micp.tensile_strength=1e5"), n=4)
+    area = 2 * m.radius * m.thickness
+    k0 = m.harmonic().copy()
+    new = m.apply_breakage(np.array([2e5, 0.0, 0.0]) * area, np.zeros(3), step=5000)
+    first = m._start_release(new, k0, 5000)
+    assert first == [f"bond_coeff 1 {0.9 * k0[0]:.10g} {m.pairs.r0[0]:.17g}"]  # stage 0 of 10 at once
+    assert m.harmonic()[0] == 0 and not m.intact[0]  # broken: no longer checked, counted or grown
+    events = m.within_chunk(5000, 450)  # stages at 100, 200, 300, 400 steps after the break
+    assert [o for o, _ in events] == [100, 200, 300, 400]
+    assert events[-1][1] == [f"bond_coeff 1 {k0[0] * (1 - 5 / 10):.10g} {m.pairs.r0[0]:.17g}"]
+    later = m.within_chunk(5450, 2000)
+    assert [o for o, _ in later] == [50, 150, 250, 350, 450]  # steps 5500 .. 5900
+    assert later[-1][1][0].split()[2] == "0"
+    m._end_releases(5899)
+    assert m.release_start[0] == 5000
+    m._end_releases(5900)
+    assert m.release_start[0] == -1 and m.within_chunk(5900, 1000) == []
+    instant = _chain(_model("micp.tensile_strength=1e5"), n=3)
+    new = instant.apply_breakage(np.array([2e5, 0.0]) * area[:2], np.zeros(2), step=10)
+    assert instant._start_release(new, instant.k_n, 10) == [f"bond_coeff 1 0 {instant.pairs.r0[0]:.17g}"]
+    assert instant.within_chunk(10, 1000) == []
+
+
+def test_release_state_survives_a_checkpoint():
+    m = _chain(_model("micp.release_steps=1000", "micp.tensile_strength=1e5"), n=4)
+    area = 2 * m.radius * m.thickness
+    k0 = m.harmonic().copy()
+    m._start_release(m.apply_breakage(np.array([0.0, 2e5, 0.0]) * area, np.zeros(3), step=100), k0, 100)
+    m.step_now = 350
+    state = m.get_state()
+    back = _model("micp.release_steps=1000", "micp.tensile_strength=1e5")
+    back.set_state(state)
+    assert back.within_chunk(350, 300) == m.within_chunk(350, 300)
+    coeffs = [c for c in back.resume_commands() if c.startswith("bond_coeff 2 ")]
+    assert coeffs[-1] == f"bond_coeff 2 {0.7 * k0[1]:.10g} {m.pairs.r0[1]:.17g}"  # stage j = 2: K (1 - 3/10)
+
+
 def test_write_data_reader_granular_atoms_and_velocities():
     text = """x
 

@@ -65,3 +65,25 @@ def test_adaptive_run_shortens_chunks_when_chemistry_is_fast(tmp_path):
     assert n_fast.min() < 400
     assert np.median(change[2:-1]) < 3 * 0.01
     assert n_fast.sum() == n_slow.sum()  # the same shear stage either way
+
+
+def test_a_chunk_is_split_where_the_model_sends_commands_inside_it():
+    from liggchem.driver import _run_chunk
+
+    class Recorder:
+        def __init__(self):
+            self.calls = []
+
+        def run(self, steps, setup=True, chunk=None):
+            self.calls.append(("run", steps, setup))
+
+        def batch(self, commands, chunk=None):
+            self.calls.append(("batch", tuple(commands)))
+
+    eng = Recorder()
+    _run_chunk(eng, 1000, True, [(600, ["b"]), (200, ["a"]), (0, ["never"]), (1000, ["next chunk"])], "c")
+    assert eng.calls == [("run", 200, True), ("batch", ("a",)), ("run", 400, False), ("batch", ("b",)),
+                         ("run", 400, False)]
+    eng = Recorder()
+    _run_chunk(eng, 500, False, [], "c")
+    assert eng.calls == [("run", 500, False)]

@@ -79,6 +79,12 @@ class Chemistry:
         e.g. ``write_dump`` of a contact snapshot at the chunk's last step ``step``."""
         return []
 
+    def within_chunk(self, step: int, steps: int) -> list[tuple[int, list[str]]]:
+        """Commands to send inside the next chunk (steps ``step`` to ``step + steps``), as
+        ``(offset, commands)`` with 0 < offset < steps: the driver splits the chunk there
+        (``run k pre no post no`` segments, so nothing but these commands happens in between)."""
+        return []
+
     def after_chunk(self, ctx: ShearContext, step: int, chunk_time: float) -> ChunkUpdate:
         """Called after every shear chunk of mechanical duration ``chunk_time`` (s)."""
         return ChunkUpdate()

@@ -79,6 +79,13 @@ Bonds
   the *physical* gains (m/s per unit force error, and per unit error-second) of the contact
   step dt0 = safety sqrt(m_min / kn): G_p = g_p sigma3 t d / (kn dt0), G_i = g_i sigma3 t d /
   (kn dt0^2) (:func:`liggchem.scene.lateral_servo` at dt0); only vel_max follows the new dt.
+  The servo is set once, for the bonded dt at treatment. When growth during the shear shrinks dt
+  further, nothing is re-issued: the physical gains stay right by construction, the old vel_max
+  is a smaller per-step wall travel at the smaller dt (safe for the neighbour skin), and every
+  ``fix_modify servo/...`` resets the servo's integral term, which stops a wall that is following
+  a dilating sample. Re-issuing it after every chunk (the earlier behaviour) kicked sigma3 by
+  +10 % within 25 steps at every chunk end before any bond broke, and by up to +56 % when the
+  sample dilated after bonds broke, ringing the stiff bonded block (±60 % swings).
   Re-deriving the per-step loop gains at the bonded dt instead (the earlier behaviour) makes
   the loop dt0/dt faster (P) and (dt0/dt)^2 faster (I) in physical time than the grains at the
   wall can follow: at full pore filling (dt0/dt ~ 28) a wall left the box with the default
@@ -128,6 +135,8 @@ WALL_MARK = "LIGGCHEM_WALLS"
 GHOST_MARGIN = 1.25
 """Ghost cutoff / longest bond rest length on several MPI ranks (:meth:`CementChemistry.ghost_cutoff`)."""
 GROWTH_TOLERANCE = 1e-9
+RELEASE_STAGES = 10
+"""A broken bond's stiffness falls to 0 in this many equal steps over micp.release_steps."""
 """Relative growth of the bond springs below which nothing is sent to the engine."""
 
 
@@ -244,7 +253,9 @@ class CementChemistry(Chemistry):
         self.chunk = 0
         self.n_bonds = 0
         self.intact = np.zeros(0, dtype=bool)
-        self.timestep = self.derived.timestep
+        self.release_start, self.release_k = np.zeros(0, dtype=np.int64), np.zeros(0)
+        self.timestep = self.servo_dt = self.derived.timestep
+        self.step_now = 0
         self.last: dict[str, float] = {}
         self.notes: list[str] = []
 
@@ -287,6 +298,9 @@ class CementChemistry(Chemistry):
         self.break_step = np.full(n, -1, dtype=np.int64)
         self.break_time_mech = np.full(n, np.nan)
         self.break_time_chem = np.full(n, np.nan)
+        self.load_ratio = np.zeros(n)  # max(sigma / sigma_t, tau / tau_s) at the last check (settled: 0)
+        self.release_start = np.full(n, -1, dtype=np.int64)  # step a releasing bond broke (-1: none)
+        self.release_k = np.zeros(n)  # harmonic K a releasing bond had when it broke
         self.c_now = self.c_treat
         self.spring_growth, self.radius_growth = self.growth(self.c_now)
         self.grain_types = self.types_for(self.intact)
@@ -387,7 +401,7 @@ class CementChemistry(Chemistry):
             raise EngineError(f"{CONSOLIDATED_DATA} holds {state['id'].size} grains, expected {n}", chunk="treatment")
         positions = state["x"][:, :2]
         self.create_bonds(positions, state["diameter"])
-        self.timestep = self.stable_dt()
+        self.timestep = self.servo_dt = self.stable_dt()
         d = self.derived
         vmax, kp, ki = bonded_lateral_servo(self.scene, d, self.timestep)
         steps = int(math.ceil(self.mech_duration / self.timestep))
@@ -495,6 +509,28 @@ class CementChemistry(Chemistry):
         return (max(float(sigma.max()), 0.0) / self.p.tensile_strength, float(tau.max()) / self.p.shear_strength,
                 max(float(-sigma.min()), 0.0) / self.p.tensile_strength)
 
+    def load_ratios(self, fn: np.ndarray, fs: np.ndarray) -> np.ndarray:
+        """Per bond: max(sigma / sigma_t, tau / tau_s), tension positive (1 = at its strength)."""
+        sigma, tau = kin.bond_stresses(fn, fs, self.radius, self._section_thickness())
+        return np.maximum(np.asarray(sigma, dtype=float) / self.p.tensile_strength,
+                          np.abs(np.asarray(tau, dtype=float)) / self.p.shear_strength)
+
+    def approach_change(self, ratio: np.ndarray, tolerance: float) -> float:
+        """The adaptive-coupling change of the bonds: how fast the nearest bond nears its strength.
+
+        A bond at load ratio r that rose by dr over the last chunk of n steps reaches 1 + tol
+        after n (1 + tol - r) / dr more steps at that rate. Reported as
+        tol * max(dr / (1 + tol - r)) over intact bonds, so that the next chunk,
+        n * tol / change, ends when the first bond would be ``tol`` over its strength: bonds
+        are checked when they break, not a whole fixed chunk later.
+        """
+        live = self.intact
+        if not live.any():
+            return 0.0
+        rise = ratio[live] - self.load_ratio[live]
+        margin = np.maximum(1.0 + tolerance - ratio[live], tolerance)
+        return float(tolerance * max(float(np.max(rise / margin)), 0.0))
+
     def apply_breakage(self, fn: np.ndarray, fs: np.ndarray, step: int) -> np.ndarray:
         """Mark bonds over their strength as broken (irreversible); return the newly broken mask."""
         broken, mode = kin.bond_break_mask(fn, fs, self.radius, self.p.tensile_strength, self.p.shear_strength,
@@ -507,6 +543,61 @@ class CementChemistry(Chemistry):
         self.break_time_chem[new] = self.p.t_treat + self.time_chem
         return new
 
+    # -- release of broken bonds ----------------------------------------------------------------
+
+    def _release_stage(self) -> tuple[int, int]:
+        """(stages, steps per stage) of the release ramp; (0, 0) when bonds break at once."""
+        length = self.scene.micp.release_steps
+        if length <= 0:
+            return 0, 0
+        stages = min(RELEASE_STAGES, length)
+        return stages, max(1, length // stages)
+
+    def release_levels(self, at_step: int) -> np.ndarray:
+        """Harmonic K of every releasing bond at ``at_step``: K_break (1 - (1 + j) / S) in stage j."""
+        stages, h = self._release_stage()
+        live = self.release_start >= 0
+        level = np.zeros(self.n_bonds)
+        if stages:
+            j = (at_step - self.release_start[live]) // h
+            level[live] = self.release_k[live] * np.clip(1.0 - (1.0 + j) / stages, 0.0, 1.0)
+        return level
+
+    def within_chunk(self, step: int, steps: int) -> list[tuple[int, list[str]]]:
+        """The release ramp's stage changes that fall inside the next chunk."""
+        stages, h = self._release_stage()
+        live = np.flatnonzero(self.release_start >= 0)
+        if not stages or not live.size:
+            return []
+        events: dict[int, list[int]] = {}
+        for b in live.tolist():
+            for j in range(1, stages):
+                at = int(self.release_start[b]) + j * h
+                if step < at < step + steps:
+                    events.setdefault(at - step, []).append(b)
+        out = []
+        for offset, bonds in sorted(events.items()):
+            idx = np.array(bonds)
+            level = self.release_levels(step + offset)[idx]
+            out.append((offset, bondmod.bond_coeff_lines(self.bond_types[idx], level, self.pairs.r0[idx])))
+        return out
+
+    def _start_release(self, new: np.ndarray, k_break: np.ndarray, step: int) -> list[str]:
+        """Commands for bonds that just broke: K to 0 at once, or the ramp's first stage."""
+        stages, h = self._release_stage()
+        if not stages:
+            return bondmod.bond_coeff_lines(self.bond_types[new], 0.0, self.pairs.r0[new])
+        self.release_start[new] = step
+        self.release_k[new] = k_break[new]
+        return bondmod.bond_coeff_lines(self.bond_types[new], self.release_levels(step)[new], self.pairs.r0[new])
+
+    def _end_releases(self, step: int) -> None:
+        stages, h = self._release_stage()
+        if stages:
+            done = (self.release_start >= 0) & (step - self.release_start >= (stages - 1) * h)
+            self.release_start[done] = -1
+            self.release_k[done] = 0.0
+
     def after_chunk(self, ctx: ShearContext, step: int, chunk_time: float) -> ChunkUpdate:
         commands: list[str] = []
         needs_setup = False
@@ -514,12 +605,19 @@ class CementChemistry(Chemistry):
         self.time_mech += chunk_time
         new = np.zeros(self.n_bonds, dtype=bool)
         ratios = (0.0, 0.0, 0.0)
+        approach = 0.0
+        self._end_releases(step)
+        self.step_now = step
         if self.intact.any():
             fn, fs = self.read_bond_forces(ctx.run_dir, step)
             ratios = self.strength_ratios(fn, fs)
+            load = self.load_ratios(fn, fs)
+            approach = self.approach_change(load, self.scene.shear.adaptive_tolerance)
+            k_break = self.harmonic()
             new = self.apply_breakage(fn, fs, step)
+            self.load_ratio = np.where(self.intact, load, 0.0)
             if new.any():
-                commands += bondmod.bond_coeff_lines(self.bond_types[new], 0.0, self.pairs.r0[new])
+                commands += self._start_release(new, k_break, step)
         types = self.types_for(self.intact)
         changed = np.flatnonzero(types != self.grain_types)
         if changed.size:
@@ -530,8 +628,8 @@ class CementChemistry(Chemistry):
         self.time_chem += dt_chem
         c = self.calcite(self.time_chem)
         spring, radius = self.growth(c)
-        # adaptive coupling: relative bond-stiffness change, and the fraction of bonds that broke
-        change = max(spring / self.spring_growth - 1.0, float(np.count_nonzero(new)) / max(self.n_bonds, 1))
+        # adaptive coupling: relative bond-stiffness change, and how fast bonds near their strength
+        change = max(spring / self.spring_growth - 1.0, approach)
         grew = spring > self.spring_growth * (1 + GROWTH_TOLERANCE)
         self.c_now, self.radius_growth = c, radius
         if grew and self.intact.any():
@@ -544,8 +642,7 @@ class CementChemistry(Chemistry):
             needs_setup = True
         dt_new = self.stable_dt()
         if dt_new < self.timestep * (1 - 1e-12):
-            self.timestep = timestep = dt_new
-            commands += self.servo_commands(dt_new)
+            self.timestep = timestep = dt_new  # the servo keeps its set-up (module doc: no integral reset)
             needs_setup = True
         self.chunk += 1
         row = {"chunk": self.chunk, "step": step, "time_mech_s": self.time_mech,
@@ -555,7 +652,8 @@ class CementChemistry(Chemistry):
                "broken_shear": int(np.count_nonzero(new & (self.break_mode == kin.BOND_SHEAR))),
                "cemented_grains": int(np.count_nonzero(self.grain_types == CEMENTED_TYPE)),
                "k_max_N_m": self.k_max(), "timestep_s": self.timestep, "change": change,
-               "max_tensile_ratio": ratios[0], "max_shear_ratio": ratios[1], "max_compression_ratio": ratios[2]}
+               "max_tensile_ratio": ratios[0], "max_shear_ratio": ratios[1], "max_compression_ratio": ratios[2],
+               "bond_approach": approach}
         self.last = row
         ctx.results.append("chemistry/diagnostics", {k: np.array([v]) for k, v in row.items()})
         self._write_table(ctx)
@@ -587,9 +685,10 @@ class CementChemistry(Chemistry):
     # -- checkpoints ---------------------------------------------------------------------------
 
     _STATE_ARRAYS = ("diameters", "radius0", "k_n0", "k_s0", "bond_types", "intact", "break_mode", "break_step",
-                     "break_time_mech", "break_time_chem", "grain_types")
+                     "break_time_mech", "break_time_chem", "grain_types", "load_ratio", "release_start",
+                     "release_k")
     _STATE_SCALARS = ("c_treat", "n_bonds", "c_now", "spring_growth", "radius_growth", "time_chem", "time_mech",
-                      "chunk", "timestep")
+                      "chunk", "timestep", "servo_dt", "step_now")
 
     def get_state(self) -> dict[str, Any]:
         state: dict[str, Any] = {name: np.asarray(getattr(self, name)).copy() for name in self._STATE_ARRAYS}
@@ -600,11 +699,21 @@ class CementChemistry(Chemistry):
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
+        if "load_ratio" not in state:  # a checkpoint written before the bonds' load ratios were kept
+            state = {**state, "load_ratio": np.zeros(int(state["n_bonds"]))}
+        if "servo_dt" not in state:  # ... or before the servo kept its treatment-time set-up
+            state = {**state, "servo_dt": state["timestep"]}
+        if "release_start" not in state:  # ... or before broken bonds could be released over steps
+            n = int(state["n_bonds"])
+            state = {**state, "release_start": np.full(n, -1, dtype=np.int64), "release_k": np.zeros(n),
+                     "step_now": 0}
         for name in self._STATE_ARRAYS:
             setattr(self, name, np.asarray(state[name]).copy())
         for name in self._STATE_SCALARS:
             setattr(self, name, float(state[name]))
         self.chunk, self.n_bonds = int(state["chunk"]), int(state["n_bonds"])
+        self.step_now = int(state["step_now"])
+        self.release_start = self.release_start.astype(np.int64)
         self.intact = self.intact.astype(bool)
         self.pairs = bondmod.BondPairs(np.asarray(state["pairs_i"], dtype=np.int64),
                                        np.asarray(state["pairs_j"], dtype=np.int64),
@@ -615,7 +724,15 @@ class CementChemistry(Chemistry):
     def resume_commands(self) -> list[str]:
         """Bond/local computes of the treatment, every bond coefficient, the matrices and servo gains now."""
         return ["compute lgc_pl all property/local batom1 batom2 btype", "compute lgc_bl all bond/local dist force",
-                *self.bond_coeffs(), *self.material_lines(), *self.servo_commands(self.timestep)]
+                *self.bond_coeffs(), *self._releasing_coeffs(), *self.material_lines(),
+                *self.servo_commands(self.servo_dt)]
+
+    def _releasing_coeffs(self) -> list[str]:
+        live = self.release_start >= 0
+        if not live.any():
+            return []
+        return bondmod.bond_coeff_lines(self.bond_types[live], self.release_levels(int(self.step_now))[live],
+                                        self.pairs.r0[live])
 
 
 def _snapshot(path: Path, step: int) -> dumps.Frame:
