@@ -95,3 +95,15 @@ def test_set_value_parsing():
     assert sc.parse_value("true") is True
     assert sc.parse_value("['mpirun', '-np']") == ["mpirun", "-np"]
     assert sc.parse_value("liggghts") == "liggghts"
+
+
+def test_cli_output_into_a_closed_pipe_is_not_an_error():
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", "import sys, time; time.sleep(0.5)\n"
+                             "from liggchem.cli import main; sys.exit(main(['check', 'paper_biaxial']))"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # like `liggchem check ... | head -0`: the reader is gone before the output
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0 and "error" not in err
