@@ -160,13 +160,13 @@ def test_broken_bonds_release_over_the_ramp_then_carry_nothing():
     later = m.within_chunk(5450, 2000)
     assert [o for o, _ in later] == [50, 150, 250, 350, 450]  # steps 5500 .. 5900
     assert later[-1][1][0].split()[2] == "0"
-    m._end_releases(5899)
-    assert m.release_start[0] == 5000
-    m._end_releases(5900)
+    assert m._end_releases(5899) == [] and m.release_start[0] == 5000
+    assert m._end_releases(5900) == ["delete_bonds all bond 1 remove"]  # K reached 0: out of the topology
     assert m.release_start[0] == -1 and m.within_chunk(5900, 1000) == []
     instant = _chain(_model("micp.tensile_strength=1e5"), n=3)
     new = instant.apply_breakage(np.array([2e5, 0.0]) * area[:2], np.zeros(2), step=10)
-    assert instant._start_release(new, instant.k_n, 10) == [f"bond_coeff 1 0 {instant.pairs.r0[0]:.17g}"]
+    assert instant._start_release(new, instant.k_n, 10) == [f"bond_coeff 1 0 {instant.pairs.r0[0]:.17g}",
+                                                            "delete_bonds all bond 1 remove"]
     assert instant.within_chunk(10, 1000) == []
 
 

@@ -101,7 +101,7 @@ def test_bond_holds_in_tension_breaks_at_strength_and_stays_broken(tmp_path):
             new = m.apply_breakage(fn, fs, step)
             if new.any():
                 broken_at = dist - 1e-3
-                eng.batch([f"bond_coeff 1 0 {m.pairs.r0[0]:.17g}"])
+                eng.batch(m._start_release(new, m.harmonic(), step))  # K = 0, and out of the topology
                 break
         dist, f = np.array(forces).T
         assert np.allclose(f, 2 * k_h * (dist - 1e-3), rtol=1e-3, atol=1e-9)  # tension, 2K(r - r0)
@@ -111,12 +111,14 @@ def test_bond_holds_in_tension_breaks_at_strength_and_stays_broken(tmp_path):
         # push grain 2 back through contact into a 2 um overlap: the bond never acts again
         eng.batch(["velocity b set -0.01 0 0"])
         overlaps = []
-        for _ in range(35):
-            eng.run(100, setup=False)
+        for k in range(35):
+            eng.run(100, setup=k == 0)  # a full run after delete_bonds
             step += 100
             eng.batch([f"write_dump all local {BOND_SNAPSHOT} c_lgc_pl[1] c_lgc_pl[2] c_lgc_pl[3] "
                        "c_lgc_bl[1] c_lgc_bl[2]", "write_dump all local contacts.dump c_pgl[1] c_pgl[2] c_pgl[3] "
                        "c_pgl[4] c_pgl[5] c_pgl[6] c_pgl[7]"])
+            frame, _ = dumps.read_last_frame(tmp_path / BOND_SNAPSHOT)
+            assert len(frame.table) == 0  # the engine has no bond left
             fn, fs = m.read_bond_forces(tmp_path, step)
             assert fn[0] == 0.0
             assert not m.apply_breakage(fn, fs, step).any() and not m.intact[0]

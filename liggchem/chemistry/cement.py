@@ -66,9 +66,22 @@ Bonds
   gives -2 K (r - r0), negative in tension). With shear stiffness also ``compute pair/gran/local
   id force_tangential`` (``contacts.dump``): the bond share of a bonded contact's tangential
   force is |F_t| k_s / kt(3,3). :func:`.micp.bond_break_mask` with the current R_b and the
-  section decides; a broken bond gets K = 0 at once (its own bond type, never re-set: it carries
-  no force again, even when the grains touch again); grains left without intact bonds go back
-  to type 2 (full run next).
+  section decides. A broken bond is never checked, grown or re-created again; its K goes to 0
+  at once, or, with ``micp.release_steps`` > 0, in RELEASE_STAGES equal steps over that many
+  steps (:meth:`CementChemistry.within_chunk` places the stages inside the chunks), and the
+  bond is then removed from the topology (``delete_bonds``: no force again, even when the
+  grains touch again, and no 'Bond atoms missing' on several ranks). Grains left without intact
+  bonds go back to type 2 (full run next).
+- **Why a release ramp.** A bond here holds up to tens of mean contact forces (1 MPa on
+  2 R_b t). Dropped at once, a handful of them kicks the lateral walls: the first burst in the
+  treated dense cell (9 bonds) raised sigma3 by +43 % within 75 steps and rang the stiff bonded
+  block (+-60 % swings), whatever the check interval (chunks of 100 steps did not help) and with
+  viscous damping of the grains. Releasing the force over 1500 steps (about the ring period)
+  removed the kick (+3 %). With adaptive checks (the next chunk ends when the nearest bond
+  would be ``shear.adaptive_tolerance`` over its strength) it is the MICP scenes' default; the
+  effect of both on strength and cost is measured in ``benchmarks/accuracy_micp.py``.
+- **Adaptive coupling** (``shear.coupling = "adaptive"``): the model's change per chunk is the
+  largest of the relative bond-stiffness growth and :meth:`CementChemistry.approach_change`.
 - **Time step**: dt = safety * sqrt(m_min / k_max), k_max = max(kn + largest bond k_n, kt(3,3))
   (a bonded contact is the contact and the bond in parallel), re-derived whenever a spring
   grows (never raised back); the number of shear steps follows the constant mechanical
@@ -582,21 +595,33 @@ class CementChemistry(Chemistry):
             out.append((offset, bondmod.bond_coeff_lines(self.bond_types[idx], level, self.pairs.r0[idx])))
         return out
 
+    def delete_commands(self, which: np.ndarray) -> list[str]:
+        """Remove bonds from the topology (their K is 0 already); the next run must be a full one.
+
+        A broken bond left in the topology with K = 0 carries no force, but on several MPI ranks
+        its grains, once far apart, would stop LIGGGHTS with 'Bond atoms missing'.
+        """
+        return [f"delete_bonds all bond {int(t)} remove" for t in self.bond_types[which]]
+
     def _start_release(self, new: np.ndarray, k_break: np.ndarray, step: int) -> list[str]:
-        """Commands for bonds that just broke: K to 0 at once, or the ramp's first stage."""
+        """Commands for bonds that just broke: K to 0 and out of the topology at once, or the ramp's
+        first stage (the bond is removed when the ramp ends, :meth:`_end_releases`)."""
         stages, h = self._release_stage()
         if not stages:
-            return bondmod.bond_coeff_lines(self.bond_types[new], 0.0, self.pairs.r0[new])
+            return bondmod.bond_coeff_lines(self.bond_types[new], 0.0, self.pairs.r0[new]) + self.delete_commands(new)
         self.release_start[new] = step
         self.release_k[new] = k_break[new]
         return bondmod.bond_coeff_lines(self.bond_types[new], self.release_levels(step)[new], self.pairs.r0[new])
 
-    def _end_releases(self, step: int) -> None:
+    def _end_releases(self, step: int) -> list[str]:
+        """Bonds whose ramp reached K = 0 by ``step``: forget them and remove them from the topology."""
         stages, h = self._release_stage()
-        if stages:
-            done = (self.release_start >= 0) & (step - self.release_start >= (stages - 1) * h)
-            self.release_start[done] = -1
-            self.release_k[done] = 0.0
+        if not stages:
+            return []
+        done = (self.release_start >= 0) & (step - self.release_start >= (stages - 1) * h)
+        self.release_start[done] = -1
+        self.release_k[done] = 0.0
+        return self.delete_commands(done)
 
     def after_chunk(self, ctx: ShearContext, step: int, chunk_time: float) -> ChunkUpdate:
         commands: list[str] = []
@@ -606,7 +631,7 @@ class CementChemistry(Chemistry):
         new = np.zeros(self.n_bonds, dtype=bool)
         ratios = (0.0, 0.0, 0.0)
         approach = 0.0
-        self._end_releases(step)
+        commands += self._end_releases(step)
         self.step_now = step
         if self.intact.any():
             fn, fs = self.read_bond_forces(ctx.run_dir, step)
@@ -618,6 +643,7 @@ class CementChemistry(Chemistry):
             self.load_ratio = np.where(self.intact, load, 0.0)
             if new.any():
                 commands += self._start_release(new, k_break, step)
+        needs_setup = any(c.startswith("delete_bonds") for c in commands)  # topology changed
         types = self.types_for(self.intact)
         changed = np.flatnonzero(types != self.grain_types)
         if changed.size:
@@ -674,9 +700,10 @@ class CementChemistry(Chemistry):
         """Ghost cutoff (m) covering the longest bond on several MPI ranks (None without bonds).
 
         GHOST_MARGIN x the longest r0, plus the neighbour skin: an intact bond stretches by at
-        most tensile_strength / kbn (1e-5 m with the defaults) before it breaks; a broken bond
-        keeps its (zero-force) topology entry and may open by up to the margin before LIGGGHTS
-        stops with 'Bond atoms missing' on more than one rank (serial runs have no ghosts to miss).
+        most tensile_strength / kbn (1e-5 m with the defaults) before it breaks; a broken bond is
+        removed from the topology (``delete_bonds``) at the chunk end where its force reaches 0
+        (at once, or when its release ramp ends); until then it may open by up to the margin
+        before LIGGGHTS would stop with 'Bond atoms missing' on more than one rank.
         """
         if not self.n_bonds:
             return None
