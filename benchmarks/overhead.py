@@ -1,6 +1,7 @@
 """Co-driver overhead: the same scene as (a) the rendered deck run by hand in plain LIGGGHTS,
 (b) co-driven without chemistry, (c) co-driven with calcite dissolution at default settings,
-(d) co-driven MICP (when a MICP scene exists). Whole-process wall times, the variants
+(d) co-driven MICP on the same cell (the scene of (b) with chemistry.model = "micp" and the MICP
+scenes' treatment, 3.5 days, and coupling). Whole-process wall times, the variants
 interleaved a b c d a b c d ... so that drift of the machine hits all alike; ratios are taken
 within each repetition and reported as median and min-max.
 
@@ -29,11 +30,13 @@ from liggchem.resources import builtin_scene_names
 from liggchem.scene import load
 
 HERE = Path(__file__).resolve().parent
-VARIANTS = {
-    "a_hand": "paper_biaxial",
-    "b_codriven_none": "paper_biaxial",
-    "c_codriven_calcite": "dissolution_calcite_stress",
-    "d_codriven_micp": "micp_treated_dense",
+MICP = ('chemistry.model="micp"', "micp.t_treat=3e5", "micp.chemical_duration=1e5",
+        "shear.coupling='adaptive'", "shear.adaptive_tolerance=0.05", "micp.release_steps=1500")
+VARIANTS = {  # name -> (scene, overrides of the variant)
+    "a_hand": ("paper_biaxial", ()),
+    "b_codriven_none": ("paper_biaxial", ()),
+    "c_codriven_calcite": ("dissolution_calcite_stress", ()),
+    "d_codriven_micp": ("paper_biaxial", MICP),
 }
 
 
@@ -64,11 +67,11 @@ def main() -> int:
     ap.add_argument("--work", type=Path, default=HERE / "scratch" / "overhead")
     args = ap.parse_args()
     overrides = args.overrides + ["output.plots=false"]
-    variants = {k: v for k, v in VARIANTS.items() if v in builtin_scene_names() and k in args.variants}
+    variants = {k: v for k, v in VARIANTS.items() if v[0] in builtin_scene_names() and k in args.variants}
     rows = []
     for rep in range(args.repeat):
-        for name, scene in variants.items():
-            wall = run_variant(name, scene, overrides, args.work)
+        for name, (scene, extra) in variants.items():
+            wall = run_variant(name, scene, [*extra, *overrides], args.work)
             rows.append({"repeat": rep, "variant": name, "scene": scene, "wall_s": wall})
             print(f"repeat {rep} {name:22s} {wall:7.2f} s", flush=True)
     table = pd.DataFrame(rows)

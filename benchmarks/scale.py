@@ -48,6 +48,10 @@ def main() -> int:
     ap.add_argument("--chunk-steps", type=int, default=1000)
     ap.add_argument("--work", type=Path, default=HERE / "scratch" / "scale")
     ap.add_argument("--results", type=Path, default=HERE / "results")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a scene value after the fast consolidation settings (repeatable)")
+    ap.add_argument("--replace", action="store_true",
+                    help="drop the sizes already in results/scale.csv instead of keeping them")
     args = ap.parse_args()
     rows = []
     for n in args.sizes:
@@ -56,7 +60,7 @@ def main() -> int:
         strain = steps * derive(base).strain_rate * derive(base).timestep * (1 - 1e-9)
         common = [f"cell.n_grains={n}", f"shear.axial_strain_end={strain:.10g}",
                   f"shear.chunk_steps={args.chunk_steps}", "output.plots=false", "numerics.n_classes=16",
-                  *FAST_CONSOLIDATION]
+                  *FAST_CONSOLIDATION, *args.overrides]
         tasks = [Task(f"{n} grains, no chemistry", "paper_biaxial", args.work / f"n{n}-none", tuple(common)),
                  Task(f"{n} grains, calcite", "dissolution_calcite_stress", args.work / f"n{n}-calcite",
                       tuple(common))]
@@ -82,6 +86,11 @@ def main() -> int:
         print(rows[-1], flush=True)
     table = pd.DataFrame(rows)
     args.results.mkdir(parents=True, exist_ok=True)
+    previous = args.results / "scale.csv"
+    if previous.exists() and not args.replace:  # sizes measured earlier stay unless re-measured now
+        old = pd.read_csv(previous)
+        old = old[~old["grains"].isin(table["grains"]) & (old["chunk_steps"] == args.chunk_steps)]
+        table = pd.concat([old, table]).sort_values("grains").reset_index(drop=True)
     table.to_csv(args.results / "scale.csv", index=False)
 
     fig, ax = plt.subplots(figsize=(6, 4.2), dpi=120)
@@ -101,7 +110,9 @@ def main() -> int:
     lines = [f"# Scale, measured {dt.date.today()}", "",
              f"Machine: {platform.machine()}, {os.cpu_count()} cores; serial LIGGGHTS; runs one at a time. "
              f"Command: `python benchmarks/scale.py --sizes {' '.join(map(str, args.sizes))} --chunks {args.chunks} "
-             f"--chunk-steps {args.chunk_steps}`. Medians over chunks 2..{args.chunks}.", "",
+             f"--chunk-steps {args.chunk_steps}" + "".join(f" --set {o}" for o in args.overrides)
+             + "` (sizes already in scale.csv are kept; they may have had other --set values). "
+             f"Medians over chunks 2..{args.chunks}.", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for _, r in table.iterrows():
         lines.append("| " + " | ".join(f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")

@@ -50,3 +50,16 @@ def test_overhead_smoke(tmp_path):
     table = pd.read_csv(res / "overhead.csv")
     assert {"a_hand", "b_codriven_none", "c_codriven_calcite"} <= set(table["variant"])
     assert "(b)/(a)" in (res / "overhead.md").read_text()
+
+
+def test_accuracy_micp_smoke(tmp_path):
+    micp_tiny = ["--set", "cell.n_grains=80", "--set", "consolidation.check_every=1000",
+                 "--set", "consolidation.rest_ratio=1e-3", "--set", "micp.settle_steps=500"]
+    res = run("accuracy_micp.py", "--quick", "--strain", "0.004", *micp_tiny, tmp=tmp_path)
+    table = pd.read_csv(res / "accuracy_micp.csv")
+    assert set(table["release"]) == {0, 500} and (table["knob"] == "reference").sum() == 1
+    ref = table[table["knob"] == "reference"].iloc[0]
+    assert ref["err_peak_q"] == 0 and (table["err_peak_q"] >= 0).all()
+    assert (table["peak_q"] > 0).all() and (res / "accuracy_micp.png").exists()
+    caches = list((tmp_path / "work" / "stage1-cache").iterdir())
+    assert len(caches) == 1  # every run started from the one consolidation
