@@ -31,6 +31,7 @@ import pandas as pd  # noqa: E402
 from liggchem import macro  # noqa: E402
 from liggchem.batch import Task, run_many  # noqa: E402
 from liggchem.results import read_attrs  # noqa: E402
+from tables import markdown_rows  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 LAWS = {"stress": "dissolution_calcite_stress", "deformation": "dissolution_calcite_deformation"}
@@ -130,9 +131,7 @@ def main() -> int:
              f"Machine: {platform.machine()}, {os.cpu_count()} cores; {args.jobs} runs at a time. Command: "
              f"`python benchmarks/accuracy.py {'--quick ' if args.quick else ''}"
              + " ".join(f"--set {o}" for o in args.overrides) + "`", "",
-             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in table[cols].iterrows():
-        lines.append("| " + " | ".join(f"{v:.3g}" if isinstance(v, float) else str(v) for v in r) + " |")
+             *markdown_rows(table, cols)]
     (args.results / "accuracy.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -38,6 +38,7 @@ import pandas as pd  # noqa: E402
 from liggchem import macro  # noqa: E402
 from liggchem.batch import Task, run_in_waves  # noqa: E402
 from liggchem.results import read_attrs  # noqa: E402
+from tables import markdown_rows  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 SCENE = "micp_treated_dense"
@@ -141,9 +142,7 @@ def main() -> int:
              f"Machine: {platform.machine()}, {os.cpu_count()} cores; {args.jobs} runs at a time; scene {SCENE}. "
              f"Command: `python benchmarks/accuracy_micp.py {'--quick ' if args.quick else ''}--strain {args.strain:g}"
              + "".join(f" --set {o}" for o in args.overrides) + "`. Chunk of an adaptive run: its first one.", "",
-             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in table[cols].iterrows():
-        lines.append("| " + " | ".join(f"{v:.3g}" if isinstance(v, float) else str(v) for v in r) + " |")
+             *markdown_rows(table, cols)]
     lines += ["", "![pareto](accuracy_micp.png)", ""]
     (args.results / "accuracy_micp.md").write_text("\n".join(lines))
     print("\n".join(lines))

@@ -25,6 +25,7 @@ import pandas as pd
 
 from liggchem import macro
 from liggchem.batch import Task, run_many
+from tables import markdown_rows, merge_sizes
 
 HERE = Path(__file__).resolve().parent
 
@@ -34,12 +35,17 @@ def main() -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[2500, 10000])
     ap.add_argument("--strain", type=float, default=0.03)
     ap.add_argument("--scene", default="paper_biaxial")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a scene value (repeatable)")
+    ap.add_argument("--replace", action="store_true",
+                    help="drop the sizes already in results/parallel.csv instead of keeping them")
     ap.add_argument("--work", type=Path, default=HERE / "scratch" / "parallel")
     ap.add_argument("--results", type=Path, default=HERE / "results")
     args = ap.parse_args()
     rows = []
     for n in args.sizes:
-        common = (f"cell.n_grains={n}", f"shear.axial_strain_end={args.strain}", "output.plots=false")
+        common = (f"cell.n_grains={n}", f"shear.axial_strain_end={args.strain}", "output.plots=false",
+                  *args.overrides)
         tasks = [Task(f"{n} grains serial", args.scene, args.work / f"n{n}-np1", (*common, "engine.np=1")),
                  Task(f"{n} grains 2 ranks", args.scene, args.work / f"n{n}-np2", (*common, "engine.np=2"))]
         run_many(tasks, jobs=1)
@@ -64,14 +70,16 @@ def main() -> int:
         print(rows[-1], flush=True)
     table = pd.DataFrame(rows)
     args.results.mkdir(parents=True, exist_ok=True)
+    if not args.replace:  # sizes measured earlier stay unless re-measured now
+        table = merge_sizes(table, args.results / "parallel.csv")
     table.to_csv(args.results / "parallel.csv", index=False)
     cols = list(table.columns)
     lines = [f"# Parallel (mpirun -np 2 vs serial), measured {dt.date.today()}", "",
              f"Machine: {platform.machine()}, {os.cpu_count()} cores; one run at a time. Command: "
-             f"`python benchmarks/parallel.py --sizes {' '.join(map(str, args.sizes))} --strain {args.strain}`", "",
-             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in table.iterrows():
-        lines.append("| " + " | ".join(f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+             f"`python benchmarks/parallel.py --sizes {' '.join(map(str, args.sizes))} --strain {args.strain}"
+             + "".join(f" --set {o}" for o in args.overrides)
+             + "` (sizes already in parallel.csv are kept; they may have had other settings)", "",
+             *markdown_rows(table, cols, digits=4)]
     (args.results / "parallel.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -33,6 +33,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from liggchem.batch import Task, run_many  # noqa: E402
+from tables import markdown_rows, merge_sizes  # noqa: E402
 from liggchem.scene import derive, load  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -86,11 +87,8 @@ def main() -> int:
         print(rows[-1], flush=True)
     table = pd.DataFrame(rows)
     args.results.mkdir(parents=True, exist_ok=True)
-    previous = args.results / "scale.csv"
-    if previous.exists() and not args.replace:  # sizes measured earlier stay unless re-measured now
-        old = pd.read_csv(previous)
-        old = old[~old["grains"].isin(table["grains"]) & (old["chunk_steps"] == args.chunk_steps)]
-        table = pd.concat([old, table]).sort_values("grains").reset_index(drop=True)
+    if not args.replace:  # sizes measured earlier stay unless re-measured now
+        table = merge_sizes(table, args.results / "scale.csv", {"chunk_steps": args.chunk_steps})
     table.to_csv(args.results / "scale.csv", index=False)
 
     fig, ax = plt.subplots(figsize=(6, 4.2), dpi=120)
@@ -113,9 +111,7 @@ def main() -> int:
              f"--chunk-steps {args.chunk_steps}" + "".join(f" --set {o}" for o in args.overrides)
              + "` (sizes already in scale.csv are kept; they may have had other --set values). "
              f"Medians over chunks 2..{args.chunks}.", "",
-             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in table.iterrows():
-        lines.append("| " + " | ".join(f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+             *markdown_rows(table, cols, digits=4)]
     lines += ["", "![scale](scale.png)", ""]
     (args.results / "scale.md").write_text("\n".join(lines))
     print("\n".join(lines))
