@@ -175,6 +175,7 @@ def summarise_micp(out: Path, seeds: list[int | None]) -> pd.DataFrame:
                 "timestep_s": float(dts.min()) if dts.size else float(ch.get("timestep_bonded_s", np.nan)),
                 "timestep_factor": float(ch.get("timestep_factor", 1.0)),
                 "worst_sigma3_dev_pct": 100 * float(summ.get("worst_sigma3_deviation", np.nan)),
+                "rms_sigma3_dev_pct": 100 * float(summ.get("rms_sigma3_deviation", np.nan)),
                 "wall_s": float(attrs.get("wall_clock_s", np.nan)),
             })
     return pd.DataFrame(rows)
@@ -256,7 +257,7 @@ def draw_micp(out: Path, seeds: list[int | None]) -> list[Path]:
 
 MICP_COLUMNS = ["porosity_consolidated", "peak_q_kPa", "eps_a_at_peak_pct", "residual_q_kPa", "final_eps_v_pct",
                 "bonds_created", "bonds_broken", "max_tensile_ratio", "max_shear_ratio", "timestep_s",
-                "timestep_factor", "worst_sigma3_dev_pct", "wall_s"]
+                "timestep_factor", "worst_sigma3_dev_pct", "rms_sigma3_dev_pct", "stage1_from_cache", "wall_s"]
 
 
 def markdown(table: pd.DataFrame) -> str:
