@@ -49,13 +49,15 @@ def grid(quick: bool) -> list[dict]:
     chunks = [100, 300, 1000, 2000, 3000, 10000] if not quick else [250, 1000]
     tols = (0.02, 0.05, 0.1) if not quick else (0.1,)
     releases = (500, 1500, 3000) if not quick else (500,)
-    cases = [{"knob": "reference" if c == chunks[0] else "fixed", "chunk": c, "release": 0, "extra": ()}
+    fixed = ("shear.coupling='fixed'",)  # the MICP scenes check adaptively by default
+    cases = [{"knob": "reference" if c == chunks[0] else "fixed", "chunk": c, "release": 0, "extra": fixed}
              for c in chunks]
     for tol in tols:
         cases.append({"knob": f"adaptive tol={tol}", "chunk": 1000, "release": 0,
                       "extra": (*ADAPTIVE, f"shear.adaptive_tolerance={tol}")})
     for r in releases:  # broken bonds released over r steps, with fixed and with adaptive checks
-        cases.append({"knob": "fixed + release", "chunk": 2000 if not quick else 1000, "release": r, "extra": ()})
+        cases.append({"knob": "fixed + release", "chunk": 2000 if not quick else 1000, "release": r,
+                      "extra": fixed})
         cases.append({"knob": "adaptive tol=0.05 + release", "chunk": 1000, "release": r,
                       "extra": (*ADAPTIVE, "shear.adaptive_tolerance=0.05")})
     return cases

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import h5py
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -58,6 +60,10 @@ def test_accuracy_micp_smoke(tmp_path):
     res = run("accuracy_micp.py", "--quick", "--strain", "0.004", *micp_tiny, tmp=tmp_path)
     table = pd.read_csv(res / "accuracy_micp.csv")
     assert set(table["release"]) == {0, 500} and (table["knob"] == "reference").sum() == 1
+    for chunk in (250, 1000):  # fixed chunks really are fixed (the MICP scenes check adaptively)
+        with h5py.File(tmp_path / "work" / f"chunk{chunk}" / "results.h5") as f:
+            lengths = f["chunks/step_end"][()] - f["chunks/step_start"][()]
+        assert len(lengths) > 1 and np.all(lengths[:-1] == chunk)
     ref = table[table["knob"] == "reference"].iloc[0]
     assert ref["err_peak_q"] == 0 and (table["err_peak_q"] >= 0).all()
     assert (table["peak_q"] > 0).all() and (res / "accuracy_micp.png").exists()
