@@ -127,6 +127,7 @@ import numpy as np
 from .. import bonds as bondmod
 from .. import deck as deckmod
 from .. import dumps
+from ..classes import type_commands
 from ..commands import FIRST_GRAIN_TYPE, MATERIAL_FIX_IDS, Material, property_matrix_command
 from ..errors import EngineError
 from ..scene import Derived, Scene, derive, lateral_servo, stable_timestep
@@ -647,7 +648,8 @@ class CementChemistry(Chemistry):
         types = self.types_for(self.intact)
         changed = np.flatnonzero(types != self.grain_types)
         if changed.size:
-            commands += [f"set atom {int(k) + 1} type {int(types[k])}" for k in changed]
+            # one group/set-group triple per type (one `set atom` per grain is O(N) each)
+            commands += type_commands(np.arange(1, types.size + 1), self.grain_types, types)
             self.grain_types = types
             needs_setup = True
         dt_chem = chunk_time * self.acceleration
