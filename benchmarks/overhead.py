@@ -31,7 +31,7 @@ from liggchem.scene import load
 
 HERE = Path(__file__).resolve().parent
 MICP = ('chemistry.model="micp"', "micp.t_treat=3e5", "micp.chemical_duration=1e5",
-        "shear.coupling='adaptive'", "shear.adaptive_tolerance=0.05", "micp.release_steps=1500")
+        "shear.coupling='adaptive'", "shear.adaptive_tolerance=0.05", "micp.release_steps=500")
 VARIANTS = {  # name -> (scene, overrides of the variant)
     "a_hand": ("paper_biaxial", ()),
     "b_codriven_none": ("paper_biaxial", ()),
