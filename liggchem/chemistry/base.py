@@ -14,6 +14,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .. import dumps
+from ..errors import EngineError
+
 if TYPE_CHECKING:
     from ..results import Results
     from ..scene import Derived, Scene
@@ -132,3 +135,17 @@ def for_scene(scene: "Scene") -> Chemistry:
 
         return CementChemistry(scene)
     raise NotImplementedError(model)  # pragma: no cover - the scene schema allows only known models
+
+
+def read_chunk_snapshot(path: Path, step: int, what: str) -> "dumps.Frame":
+    """The frame a model's ``write_dump`` left at ``step`` (the chunk's last step), or an
+    EngineError naming the ``what`` snapshot and the step when it is missing, unreadable or stale."""
+    chunk = f"chemistry at step {step}"
+    try:
+        frame, report = dumps.read_last_frame(path)
+    except (FileNotFoundError, dumps.DumpFormatError) as exc:
+        raise EngineError(f"{what} snapshot unreadable: {exc}", chunk=chunk) from None
+    if frame is None or frame.timestep != step:
+        raise EngineError(f"{what} snapshot {path} has no complete frame for step {step} "
+                          f"({report.truncated or 'no frame'})", chunk=chunk)
+    return frame

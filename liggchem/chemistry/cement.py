@@ -133,7 +133,7 @@ from ..errors import EngineError
 from ..scene import Derived, Scene, derive, lateral_servo, stable_timestep
 from ..specimen import Specimen, write_data
 from . import micp as kin
-from .base import Chemistry, ChunkUpdate, ShearContext
+from .base import Chemistry, ChunkUpdate, ShearContext, read_chunk_snapshot
 
 if TYPE_CHECKING:
     from ..results import Results
@@ -489,14 +489,14 @@ class CementChemistry(Chemistry):
 
     def read_bond_forces(self, run_dir: Path, step: int) -> tuple[np.ndarray, np.ndarray]:
         """Tensile-positive normal force and bond share of the shear force of every bond (N)."""
-        frame = _snapshot(run_dir / BOND_SNAPSHOT, step)
+        frame = read_chunk_snapshot(run_dir / BOND_SNAPSHOT, step, "bond")
         t = frame.table
         btype = t["c_lgc_pl[3]"].to_numpy(np.int64)
         fn = np.zeros(self.n_bonds)
         fn[btype - 1] = -t["c_lgc_bl[2]"].to_numpy()
         fs = np.zeros(self.n_bonds)
         if self.shear_keywords:
-            cframe = _snapshot(run_dir / CONTACT_SNAPSHOT, step)
+            cframe = read_chunk_snapshot(run_dir / CONTACT_SNAPSHOT, step, "contact")
             named = dumps.name_local_columns(cframe, self.shear_keywords, CONTACT_COMPUTE_ID).table
             a = named["id1"].to_numpy(np.int64) - 1
             b = named["id2"].to_numpy(np.int64) - 1
@@ -762,14 +762,3 @@ class CementChemistry(Chemistry):
             return []
         return bondmod.bond_coeff_lines(self.bond_types[live], self.release_levels(int(self.step_now))[live],
                                         self.pairs.r0[live])
-
-
-def _snapshot(path: Path, step: int) -> dumps.Frame:
-    try:
-        frame, report = dumps.read_last_frame(path)
-    except (FileNotFoundError, dumps.DumpFormatError) as exc:
-        raise EngineError(f"bond snapshot unreadable: {exc}", chunk=f"chemistry at step {step}") from None
-    if frame is None or frame.timestep != step:
-        raise EngineError(f"snapshot {path} has no complete frame for step {step} "
-                          f"({report.truncated or 'no frame'})", chunk=f"chemistry at step {step}")
-    return frame

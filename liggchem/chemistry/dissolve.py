@@ -58,10 +58,9 @@ import numpy as np
 from .. import classes as cls
 from .. import dumps
 from ..commands import Material, series
-from ..errors import EngineError
 from ..scene import Derived, Scene, derive, stable_timestep
 from . import dissolution as kin
-from .base import Chemistry, ChunkUpdate, ShearContext
+from .base import Chemistry, ChunkUpdate, ShearContext, read_chunk_snapshot
 
 if TYPE_CHECKING:
     from ..scene import Dissolution
@@ -233,13 +232,7 @@ class DissolutionChemistry(Chemistry):
     def after_chunk(self, ctx: ShearContext, step: int, chunk_time: float) -> ChunkUpdate:
         path = ctx.run_dir / SNAPSHOT_FILE
         t0 = time.perf_counter()
-        try:
-            frame, report = dumps.read_last_frame(path)
-        except (FileNotFoundError, dumps.DumpFormatError) as exc:
-            raise EngineError(f"contact snapshot unreadable: {exc}", chunk=f"chemistry at step {step}") from None
-        if frame is None or frame.timestep != step:
-            raise EngineError(f"contact snapshot {path} has no complete frame for step {step} "
-                              f"({report.truncated or 'no frame'})", chunk=f"chemistry at step {step}")
+        frame = read_chunk_snapshot(path, step, "contact")
         contacts = contacts_from_frame(frame, self.contact_keywords, self.ids.size)
         t1 = time.perf_counter()
         dt_chem = chunk_time * self.acceleration
