@@ -143,13 +143,16 @@ def test_ctrl_c_stops_engine_and_keeps_results(tmp_path):
 
     out = tmp_path / "run"
     args = [sys.executable, "-m", "liggchem", "run", "--out", str(out)]
-    for o in small_scene_overrides(n=150, strain=0.05) + ["shear.chunk_steps=200"]:
+    # 40 % strain takes minutes uninterrupted, so the signal cannot arrive after a natural end
+    # (with 5 % the run ended ~2 s after its first chunk and a loaded CI machine lost the race).
+    for o in small_scene_overrides(n=150, strain=0.4) + ["shear.chunk_steps=200"]:
         args += ["--set", o]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (out / "macro.csv").exists():
         time.sleep(0.2)
     assert (out / "macro.csv").exists(), "the run never reached the shear stage"
+    assert proc.poll() is None, "the run ended before it could be interrupted"
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130

@@ -1,7 +1,7 @@
 """The paper's dissolution set on a tiny cell: runs, skips finished runs, draws and tabulates."""
 
 import io
-import time
+from pathlib import Path
 
 import pytest
 
@@ -11,6 +11,11 @@ from liggchem.experiments import SETS, markdown, run_set
 
 TINY = ["cell.n_grains=80", "shear.axial_strain_end=0.006", "shear.chunk_steps=500",
         "numerics.n_classes=4", "output.plots=false", "consolidation.check_every=1000"]
+
+
+def run_outputs(root: Path) -> dict[str, int]:
+    """Each run's results.h5 with its modification time (ns): a re-run would change it."""
+    return {str(p.relative_to(root)): p.stat().st_mtime_ns for p in sorted(root.rglob("results.h5"))}
 
 
 def test_unknown_set_and_bad_jobs_refused(tmp_path):
@@ -35,9 +40,10 @@ def test_dissolution_set_runs_and_reports(tmp_path):
         assert (tmp_path / name).stat().st_size > 0
     assert "calcite, stress law" in (tmp_path / "summary.md").read_text()
     # a second call finds every run finished and only redraws
-    t0 = time.monotonic()
+    before = run_outputs(tmp_path)
+    assert len(before) >= len(table)
     again = run_set("dissolution", tmp_path, jobs=2, overrides=TINY, log=io.StringIO())
-    assert time.monotonic() - t0 < 10
+    assert run_outputs(tmp_path) == before  # nothing re-ran: every results.h5 untouched
     assert again.equals(table)
     assert markdown(table).count("\n") == len(table) + 2
 
@@ -67,7 +73,8 @@ def test_micp_set_runs_and_reports(tmp_path):
         assert (tmp_path / name).stat().st_size > 0
     md = (tmp_path / "summary.md").read_text()
     assert "dense, treated 7 d" in md and "bonds_broken" in md and "timestep_s" in md
-    t0 = time.monotonic()
+    before = run_outputs(tmp_path)
+    assert len(before) >= len(table)
     again = run_set("micp", tmp_path, jobs=2, overrides=TINY_MICP, log=io.StringIO())
-    assert time.monotonic() - t0 < 10
+    assert run_outputs(tmp_path) == before  # nothing re-ran: every results.h5 untouched
     assert again.equals(table)
