@@ -100,7 +100,9 @@ class Engine:
 
     # -- lifecycle ---------------------------------------------------------
 
-    def start(self) -> "Engine":
+    def launch(self) -> "Engine":
+        """Start the process and return at once: its start-up (MPI, about 0.3 s) then overlaps
+        the caller's work until :meth:`start` waits for it."""
         argv = self.profile.argv(self.log_path)
         self._proc = subprocess.Popen(
             argv, cwd=self.cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -108,6 +110,12 @@ class Engine:
             env=self.profile.environment(),
             start_new_session=True)
         threading.Thread(target=self._read, daemon=True).start()
+        return self
+
+    def start(self) -> "Engine":
+        """Launch (unless :meth:`launch` already did) and wait until the engine takes commands."""
+        if self._proc is None:
+            self.launch()
         self.batch([], chunk="start-up")
         return self
 

@@ -14,7 +14,9 @@ the same penalty against the four sides) with L-BFGS. This is a geometric
 relaxation, not dynamics: no forces, masses or time. Below jamming (0.84 in
 2D) zero-penalty configurations exist and are found in a few hundred
 iterations; the result is an amorphous, non-overlapping arrangement.
-Neighbour pairs come from scipy's cKDTree.
+Neighbour pairs come from scipy's cKDTree. scipy is imported where a specimen is
+generated or measured, not with this module: it takes 0.6 s, and the driver
+launches LIGGGHTS first so that the engine's start-up overlaps it.
 """
 
 from __future__ import annotations
@@ -23,8 +25,6 @@ import math
 
 from dataclasses import dataclass
 import numpy as np
-from scipy.optimize import minimize
-from scipy.spatial import cKDTree
 
 from .errors import SceneError
 
@@ -68,6 +68,8 @@ class Specimen:
 
     def min_gap(self) -> float:
         """Smallest surface-to-surface distance between two grains or a grain and a side (m)."""
+        from scipy.spatial import cKDTree
+
         radii = self.diameters / 2.0
         tree = cKDTree(self.positions)
         pairs = tree.query_pairs(2.0 * radii.max(), output_type="ndarray")
@@ -136,6 +138,9 @@ def generate(
 
 def _relax(x0: np.ndarray, radii: np.ndarray, width: float, height: float, gap: float) -> np.ndarray:
     """Remove overlaps by minimising the quadratic overlap penalty (see module docstring)."""
+    from scipy.optimize import minimize
+    from scipy.spatial import cKDTree
+
     n = len(radii)
     reach = 2.0 * radii.max() + gap
     # Penalise a little beyond contact so that the final state keeps a gap.
