@@ -28,11 +28,14 @@ physical integral gain); the target variable is restored before the second step,
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as _dt
+import importlib
 import json
 import math
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -206,21 +209,25 @@ def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
     run_dir = prepare_run_dir(run_dir)
     cell = scene.cell
     wall0 = time.monotonic()
-
-    specimen = generate(cell.n_grains, cell.d_min, cell.d_max, cell.void_ratio, cell.aspect, cell.seed)
-    contact_keywords = chem.contact_keywords
-    if contact_keywords is None and scene.output.atoms_every and not chem.restarts_engine:
-        contact_keywords = SNAPSHOT_CONTACT_KEYWORDS  # asked for by the user's snapshots only
-    deck = deckmod.build(scene, specimen, derived, contact_compute=contact_keywords,
-                         **chem.deck_options())
-    deck.write(run_dir)
-    (run_dir / "scene.toml").write_text(to_toml(scene))
-    if scene.output.atoms_every:
-        (run_dir / ATOM_DUMP_DIR).mkdir()
+    use_cache = stage1_cache is not None and chem.restarts_engine
+    engine = Engine(profile_for(scene), cwd=run_dir, log_path=run_dir / "log.liggghts", on_line=progress.engine_line)
+    with _killed_on_error(engine):
+        if not use_cache:  # a cache hit needs no engine for stage 1; the key needs the deck
+            engine.launch()  # its start-up overlaps the specimen generation below
+        specimen = generate(cell.n_grains, cell.d_min, cell.d_max, cell.void_ratio, cell.aspect, cell.seed)
+        contact_keywords = chem.contact_keywords
+        if contact_keywords is None and scene.output.atoms_every and not chem.restarts_engine:
+            contact_keywords = SNAPSHOT_CONTACT_KEYWORDS  # asked for by the user's snapshots only
+        deck = deckmod.build(scene, specimen, derived, contact_compute=contact_keywords,
+                             **chem.deck_options())
+        deck.write(run_dir)
+        (run_dir / "scene.toml").write_text(to_toml(scene))
+        if scene.output.atoms_every:
+            (run_dir / ATOM_DUMP_DIR).mkdir()
+        results = Results(run_dir / "results.h5")
     meta = deck.meta
     solid, n = meta["solid_area_m2"], meta["n_grains"]
 
-    results = Results(run_dir / "results.h5")
     results.set_attrs({
         "liggchem_version": __version__, "scene_name": scene.name, "scene_toml": to_toml(scene),
         "units": "SI", "thickness_m": derived.thickness, "timestep_s": derived.timestep,
@@ -231,15 +238,13 @@ def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
         **chem.attrs()})
     results.flush()
 
-    session = _Session(run_dir, scene, results,
-                       Engine(profile_for(scene), cwd=run_dir, log_path=run_dir / "log.liggghts",
-                              on_line=progress.engine_line), wall0)
+    session = _Session(run_dir, scene, results, engine, wall0)
     consolidated = False
     stage1_steps = 0
     stage1 = None
     cache = cache_key = None
     if stage1_cache is not None:
-        if chem.restarts_engine:
+        if use_cache:
             cache = Stage1Cache(stage1_cache, (deckmod.CONSOLIDATION_SAMPLES, *chem.consolidated_outputs))
             cache_key = stage1_key(deck.files, chem.consolidated_commands(), session.engine.profile)
         else:
@@ -247,7 +252,7 @@ def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
                          "consolidation to shear, so it consolidates (only micp starts from a stored state)",
                          force=True)
     with _guard(session):
-        engine = session.engine
+        _preload_plots(scene)
         cached = cache.fetch(cache_key, run_dir, "log.stage1-cached.liggghts") if cache else None
         if cached is None:
             engine.start()
@@ -322,7 +327,7 @@ def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
         _shear(session, derived, chem, ctx, progress, solid, n, contact_keywords)
 
     if scene.output.plots:
-        from .plots import plot_run  # matplotlib only when plots are drawn (0.4 s of import)
+        from .plots import plot_run  # matplotlib only when plots are drawn (see _preload_plots)
 
         plot_run(run_dir)
     return _run_summary(run_dir, scene, derived, specimen, session, consolidated, stage1_steps, stage1)
@@ -385,6 +390,7 @@ def resume(run_dir: Path, progress: Progress | None = None, chemistry: chembase.
     with _guard(session):
         engine = session.engine
         engine.start()
+        _preload_plots(scene)
         if engine_hook is not None:
             engine_hook(engine)
         progress.say(f"{scene.name}: resuming from checkpoint {manifest.index} at step {manifest.step} "
@@ -399,7 +405,7 @@ def resume(run_dir: Path, progress: Progress | None = None, chemistry: chembase.
         _shear(session, derived, chem, ctx, progress, solid, n, contact_keywords, seed=seed)
 
     if scene.output.plots:
-        from .plots import plot_run  # matplotlib only when plots are drawn (0.4 s of import)
+        from .plots import plot_run  # matplotlib only when plots are drawn (see _preload_plots)
 
         plot_run(run_dir)
     stage1 = _read_csv(run_dir / "consolidation.csv")
@@ -421,6 +427,32 @@ def _run_summary(run_dir, scene, derived, specimen, session, consolidated, stage
 
 
 RESUME_DECK = "in.resume"
+
+
+@contextlib.contextmanager
+def _killed_on_error(engine: Engine):
+    """End an engine launched ahead of the work in this block if that work fails."""
+    try:
+        yield
+    except BaseException:
+        engine.kill()
+        engine.close()
+        raise
+
+
+def _preload_plots(scene: Scene) -> None:
+    """When the run ends with plots, import matplotlib (0.5 s) on a side thread while the engine
+    works; the main thread's own import then finds it loaded, or waits on its import lock."""
+    if scene.output.plots:
+        threading.Thread(target=_import_quietly, args=(f"{__package__}.plots",), daemon=True,
+                         name="preload plots").start()
+
+
+def _import_quietly(module: str) -> None:
+    try:
+        importlib.import_module(module)
+    except Exception:  # noqa: BLE001 -- a failed import leaves no module; the main thread's import reports it
+        pass
 
 
 class _guard:
