@@ -431,12 +431,15 @@ RESUME_DECK = "in.resume"
 
 @contextlib.contextmanager
 def _killed_on_error(engine: Engine):
-    """End an engine launched ahead of the work in this block if that work fails."""
+    """End an engine launched ahead of the work in this block if that work fails. Its log then
+    holds only the start-up banner (no command was sent), so it is removed with it."""
     try:
         yield
     except BaseException:
         engine.kill()
         engine.close()
+        if engine.log_path is not None:
+            engine.log_path.unlink(missing_ok=True)
         raise
 
 

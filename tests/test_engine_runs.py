@@ -137,6 +137,18 @@ def test_cli_run_bad_input_exits_nonzero_with_one_line(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+def test_generation_failure_ends_the_engine_launched_ahead(tmp_path):
+    # The engine starts before the specimen is generated; an unreachable void ratio must still
+    # leave no LIGGGHTS running and no engine log behind.
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "liggchem", "run", "--out", str(out), "--set", "cell.n_grains=100",
+                           "--set", "cell.void_ratio=0.05"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "cell.void_ratio" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (out / "log.liggghts").exists()
+    ps = subprocess.run(["pgrep", "-f", f"liggghts.*{out}"], capture_output=True, text=True)
+    assert ps.stdout.strip() == ""
+
+
 def test_ctrl_c_stops_engine_and_keeps_results(tmp_path):
     import signal
     import time
