@@ -21,7 +21,8 @@ Resuming (:func:`liggchem.driver.resume`) rebuilds the engine state from the run
 rendered decks: :func:`resume_setup_commands` keeps the set-up deck of the session that
 ran the shear stage (``in.setup``, or ``in.setup_bonded`` for MICP) except the commands that
 create the system (``units``, ``atom_style``, ``atom_modify``, ``boundary``,
-``bond_style``, ``read_data``), which ``read_restart`` replaces; fixes, variables, computes,
+``bond_style``, ``read_data``), which ``read_restart`` replaces (``atom_modify`` stays, before
+it: a restart file does not carry the atom map); fixes, variables, computes,
 the pair style and thermo settings are not in restart files and are re-created by it.
 :func:`resume_shear_commands` keeps the shear deck except the three commands that start
 the stage: ``H0``/``W0`` are set to the stored values (not re-measured), the sample fix
@@ -263,6 +264,10 @@ def truncate_file(path: Path, size: int) -> int:
 SYSTEM_COMMANDS = ("units", "atom_style", "atom_modify", "boundary", "bond_style", "read_data")
 """Set-up commands that create the system: replaced by ``read_restart`` (refused after it)."""
 
+BEFORE_RESTART = ("atom_modify",)
+"""System commands a restart file does not carry, so they go before ``read_restart``
+(``atom_modify map array``: the atom map that atomfile variables and re-typing need)."""
+
 
 def _commands(text: str) -> list[str]:
     return [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
@@ -274,7 +279,8 @@ def resume_setup_commands(setup_text: str, restart_file: str) -> list[str]:
     words = [line.split()[0] for line in lines]
     if words.count("read_data") != 1:
         raise CheckpointError("the set-up deck to resume from has no single read_data command")
-    out = [f"read_restart    {restart_file}"]
+    out = [line for line, w in zip(lines, words) if w in BEFORE_RESTART]
+    out += [f"read_restart    {restart_file}"]
     out += [line for line, w in zip(lines, words) if w not in SYSTEM_COMMANDS]
     return out
 

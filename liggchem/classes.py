@@ -26,13 +26,16 @@ Pure numpy, no I/O. The pieces:
 * :func:`representation_error` -- max and RMS relative error of the contact stiffness actually
   applied (series of the two grains' class levels) against the exact per-contact target; walls
   are excluded.
-* :func:`type_commands` -- engine commands that move the grains whose class changed: one
-  ``group``/``set group``/``group delete`` triple per target type.
+* :func:`retype` -- what moves the grains whose class changed to their new types: an
+  ``atomfile`` of "id type" lines and the commands that read it and apply it with one
+  ``set group all type v_...``. The engine's cost is O(grains). The earlier ``group G id ...``
+  lists cost O(listed ids x grains) in LIGGGHTS (group.cpp loops over every atom for each listed
+  id): 4.1 s against 0.012 s when 40,000 grains change type.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -40,10 +43,18 @@ from .chemistry import dissolution as kin
 from .commands import FIRST_GRAIN_TYPE, series
 
 __all__ = ["ClassMap", "ErrorStats", "grain_factors", "grain_targets_from_contacts", "quantize",
-           "representation_error", "type_commands", "TYPE_GROUP"]
+           "representation_error", "retype", "Retype", "TYPE_FILE"]
 
-TYPE_GROUP = "lc_retype"
-"""Name of the temporary group used to change grain types (deleted after each use)."""
+TYPE_FILE = "retype.atomfile"
+"""The run-directory file that carries the grains' new types to the engine (rewritten at each use)."""
+
+_TYPE_COMMANDS = (
+    f"variable lc_newtype atomfile {TYPE_FILE}",  # 0 for grains not in the file
+    'variable lc_type atom "v_lc_newtype + (v_lc_newtype == 0) * type"',
+    "set group all type v_lc_type",
+    "variable lc_type delete",
+    "variable lc_newtype delete",
+)
 
 _LLOYD_ITERATIONS = 50
 
@@ -179,20 +190,28 @@ def representation_error(applied, idx_i, idx_j, target) -> ErrorStats:
     return ErrorStats(float(rel.max()), float(np.sqrt(np.mean(rel**2))), int(idx_i.size))
 
 
-def type_commands(ids, old_types, new_types, group: str = TYPE_GROUP) -> list[str]:
-    """Commands that give grains ``ids`` their new types, only where the type changed.
+@dataclass(frozen=True)
+class Retype:
+    """Engine commands, and the run-directory files they read (name -> text), that change grain
+    types; both empty when no type changes."""
 
-    One ``group G id ...`` / ``set group G type T`` / ``group G delete`` triple per new type.
-    Types take effect at the next *full* run (with ``pre no`` the engine crashes).
+    commands: list[str] = field(default_factory=list)
+    files: dict[str, str] = field(default_factory=dict)
+
+
+def retype(ids, old_types, new_types) -> Retype:
+    """Give grains ``ids`` their new types, only where the type changed.
+
+    The changed grains go to :data:`TYPE_FILE` (a count line, then "id type" lines: LIGGGHTS's
+    atomfile variable format); an atom-style variable keeps every other grain's type. Types take
+    effect at the next *full* run (with ``pre no`` the engine crashes).
     """
     ids = np.asarray(ids, dtype=np.int64)
     old_types = np.asarray(old_types, dtype=np.int64)
     new_types = np.asarray(new_types, dtype=np.int64)
-    changed = old_types != new_types
-    out: list[str] = []
-    for t in np.unique(new_types[changed]):
-        members = np.sort(ids[changed & (new_types == t)])
-        out.append(f"group {group} id " + " ".join(str(i) for i in members))
-        out.append(f"set group {group} type {int(t)}")
-        out.append(f"group {group} delete")
-    return out
+    changed = np.flatnonzero(old_types != new_types)
+    if not changed.size:
+        return Retype()
+    rows = np.column_stack([ids[changed], new_types[changed]])
+    text = f"{changed.size}\n" + "\n".join(f"{i} {t}" for i, t in rows.tolist()) + "\n"
+    return Retype(list(_TYPE_COMMANDS), {TYPE_FILE: text})

@@ -308,8 +308,7 @@ def run(scene: Scene, run_dir: Path, progress: Progress | None = None,
         step0, h0, w0 = int(start[1]), float(start[2]), float(start[3])
         ctx = chembase.ShearContext(run_dir, scene, derived, step0, h0, w0, specimen.diameters, results)
         update = chem.after_consolidation(ctx)
-        if update.commands:
-            engine.batch(update.commands, chunk="chemistry before shear")
+        _send_update(engine, run_dir, update, "chemistry before shear")
 
         dt = update.timestep or derived.timestep
         if update.timestep:
@@ -542,8 +541,7 @@ def _shear(session: _Session, derived, chem: chembase.Chemistry, ctx: chembase.S
         macro.write_macro_csv(run_dir / "macro.csv", table, append=(run_dir / "macro.csv").exists())
         results.append("macro", table)
         update = chem.after_chunk(ctx, step, steps * dt)
-        if update.commands:
-            engine.batch(update.commands, chunk=f"chemistry after {label}")
+        _send_update(engine, run_dir, update, f"chemistry after {label}")
         st.setup = update.needs_setup
         if update.timestep and update.timestep != dt:
             st.dt = dt = update.timestep
@@ -574,6 +572,14 @@ def _shear(session: _Session, derived, chem: chembase.Chemistry, ctx: chembase.S
             progress.say(f"shear  {st.chunks_done}/{st.n_chunks}  eps_a {100 * last['eps_axial']:6.3f}%  "
                          f"q {last['q_Pa'] / 1e6:7.4f} MPa  eps_v {100 * last['eps_vol']:6.3f}%  "
                          f"{rate:7.0f} steps/s  ETA {eta:5.0f} s", force=st.remaining == 0)
+
+
+def _send_update(engine: Engine, run_dir: Path, update: chembase.ChunkUpdate, label: str) -> None:
+    """Write the files a model's commands read, then send the commands."""
+    for name, text in update.files.items():
+        (run_dir / name).write_text(text)
+    if update.commands:
+        engine.batch(update.commands, chunk=label)
 
 
 def _run_chunk(engine: Engine, steps: int, setup: bool, events: list[tuple[int, list[str]]], label: str) -> None:

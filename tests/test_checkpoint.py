@@ -188,8 +188,9 @@ def test_resume_commands_replace_only_system_creation_and_stage_start():
     deck = build(scene)
     setup = ckpt.resume_setup_commands(deck.files["in.setup"], "checkpoints/ck-000005.restart")
     words = [c.split()[0] for c in setup]
-    assert setup[0].split() == ["read_restart", "checkpoints/ck-000005.restart"]
-    assert not set(words) & set(ckpt.SYSTEM_COMMANDS)
+    assert setup[0].split() == ["atom_modify", "map", "array"]  # the atom map does not come with the restart
+    assert setup[1].split() == ["read_restart", "checkpoints/ck-000005.restart"]
+    assert not set(words[2:]) & set(ckpt.SYSTEM_COMMANDS)
     # fixes, pair style, variables and computes are re-created (not in restart files)
     for needed in ("pair_style", "communicate", "newton", "neighbor", "timestep", "thermo_style"):
         assert needed in words

@@ -1,10 +1,15 @@
-"""Class mapping (liggchem.classes): grains -> stiffness classes -> material matrices, no engine."""
+"""Class mapping (liggchem.classes): grains -> stiffness classes -> material matrices; the last test
+checks the re-typing commands in LIGGGHTS."""
 
 import numpy as np
 import pytest
 
+from conftest import needs_liggghts
 from liggchem import classes as cls
+from liggchem import dumps
 from liggchem.commands import FIRST_GRAIN_TYPE, Material, series
+from liggchem.engine import Engine, Profile
+from liggchem.specimen import Specimen, write_data
 
 
 def test_few_distinct_values_are_exact_and_ordered_stiffest_first():
@@ -81,11 +86,35 @@ def test_empty_and_invalid():
     assert err.n == 0 and np.isnan(err.max)
 
 
-def test_type_commands_only_for_changed_grains_grouped_per_type():
-    ids = np.arange(1, 7)
+def test_retype_lists_only_the_changed_grains_in_an_atomfile():
+    ids = np.arange(11, 17)
     old = np.full(6, FIRST_GRAIN_TYPE)
     new = np.array([2, 3, 3, 2, 4, 3])
-    cmds = cls.type_commands(ids, old, new)
-    assert cmds == ["group lc_retype id 2 3 6", "set group lc_retype type 3", "group lc_retype delete",
-                    "group lc_retype id 5", "set group lc_retype type 4", "group lc_retype delete"]
-    assert cls.type_commands(ids, new, new) == []
+    moved = cls.retype(ids, old, new)
+    # LIGGGHTS's atomfile format: a count line, then "id value" lines
+    assert moved.files == {cls.TYPE_FILE: "4\n12 3\n13 3\n15 4\n16 3\n"}
+    assert f"variable lc_newtype atomfile {cls.TYPE_FILE}" in moved.commands
+    assert "set group all type v_lc_type" in moved.commands
+    assert moved.commands[-2:] == ["variable lc_type delete", "variable lc_newtype delete"]
+    assert cls.retype(ids, new, new) == cls.Retype()
+
+
+@needs_liggghts
+@pytest.mark.engine
+def test_retype_in_the_engine_moves_exactly_the_changed_grains(tmp_path):
+    n = 40
+    rng = np.random.default_rng(7)
+    spec = Specimen(np.column_stack([np.arange(n) * 3e-3, np.zeros(n)]), np.full(n, 1e-3), 0.12, 3e-3, 1)
+    old = rng.integers(FIRST_GRAIN_TYPE, 6, n)
+    (tmp_path / "grains.data").write_text(write_data(spec, 2650.0, 6, old, ((-5e-3, 0.13), (-5e-3, 5e-3), (-5e-3, 5e-3))))
+    new = old.copy()
+    new[rng.choice(n, 15, replace=False)] = rng.integers(FIRST_GRAIN_TYPE, 7, 15)
+    moved = cls.retype(np.arange(1, n + 1), old, new)
+    for name, text in moved.files.items():
+        (tmp_path / name).write_text(text)
+    with Engine(Profile(), cwd=tmp_path) as eng:
+        eng.batch(["units si", "atom_style granular", "atom_modify map array", "boundary f f f",
+                   "read_data grains.data", *moved.commands, "write_dump all custom types.dump id type"])
+        frame, _ = dumps.read_last_frame(tmp_path / "types.dump")
+    table = frame.table.sort_values("id")
+    assert np.array_equal(table["type"].to_numpy(), new)

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from liggchem import dumps
+from liggchem import classes as cls, dumps
+from liggchem.commands import FIRST_GRAIN_TYPE
 from liggchem.chemistry import base
 from liggchem.chemistry import dissolve as dv
 from liggchem.chemistry.dissolution import R_GAS
@@ -71,7 +72,9 @@ def test_stress_law_per_grain_increments_by_hand(snapshot):
     assert update.needs_setup and update.timestep is None
     fixes = [c for c in update.commands if "property/global" in c]
     assert len(fixes) == 5 and all(" peratomtypepair 5 " in c for c in fixes)
-    assert any(c.startswith("set group lc_retype type ") for c in update.commands)
+    assert "set group all type v_lc_type" in update.commands
+    moved = update.files[cls.TYPE_FILE].splitlines()
+    assert int(moved[0]) == len(moved) - 1 == np.count_nonzero(chem.class_map.types() != FIRST_GRAIN_TYPE)
     assert row["repr_error_max"] >= row["repr_error_rms"] >= 0
 
 

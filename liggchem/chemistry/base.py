@@ -27,6 +27,7 @@ class ChunkUpdate:
     """What a model wants done after a chunk.
 
     commands : engine commands to send before the next chunk.
+    files : files the commands read (name in the run directory -> text), written before they are sent.
     needs_setup : the next ``run`` must be a full run (matrices, types or time step changed).
     timestep : a new time step (s), or None to keep it.
     change : the largest change the chunk made to the model state (xi, or relative contact or
@@ -34,6 +35,7 @@ class ChunkUpdate:
     """
 
     commands: list[str] = field(default_factory=list)
+    files: dict[str, str] = field(default_factory=dict)
     needs_setup: bool = False
     timestep: float | None = None
     change: float | None = None

@@ -127,7 +127,7 @@ import numpy as np
 from .. import bonds as bondmod
 from .. import deck as deckmod
 from .. import dumps
-from ..classes import type_commands
+from ..classes import retype
 from ..commands import FIRST_GRAIN_TYPE, MATERIAL_FIX_IDS, Material, property_matrix_command
 from ..errors import EngineError
 from ..scene import Derived, Scene, derive, lateral_servo, stable_timestep
@@ -646,10 +646,9 @@ class CementChemistry(Chemistry):
                 commands += self._start_release(new, k_break, step)
         needs_setup = any(c.startswith("delete_bonds") for c in commands)  # topology changed
         types = self.types_for(self.intact)
-        changed = np.flatnonzero(types != self.grain_types)
-        if changed.size:
-            # one group/set-group triple per type (one `set atom` per grain is O(N) each)
-            commands += type_commands(np.arange(1, types.size + 1), self.grain_types, types)
+        moved = retype(np.arange(1, types.size + 1), self.grain_types, types)
+        if moved.commands:
+            commands += moved.commands
             self.grain_types = types
             needs_setup = True
         dt_chem = chunk_time * self.acceleration
@@ -685,7 +684,8 @@ class CementChemistry(Chemistry):
         self.last = row
         ctx.results.append("chemistry/diagnostics", {k: np.array([v]) for k, v in row.items()})
         self._write_table(ctx)
-        return ChunkUpdate(commands=commands, needs_setup=needs_setup, timestep=timestep, change=change)
+        return ChunkUpdate(commands=commands, files=moved.files, needs_setup=needs_setup, timestep=timestep,
+                           change=change)
 
     def bond_table(self) -> dict[str, np.ndarray]:
         return {"id1": self.pairs.i + 1, "id2": self.pairs.j + 1, "bond_type": self.bond_types,

@@ -335,13 +335,15 @@ class DissolutionChemistry(Chemistry):
         new_map = cls.quantize(self.target, self.n_classes)
         pushed = bool(np.max(np.abs(new_map.factors() - self.applied), initial=0.0) > PUSH_TOLERANCE)
         commands: list[str] = []
+        moved = cls.Retype()
         retyped = 0
         timestep = None
         if pushed:
             old_types = self.class_map.types()
             new_types = new_map.types()
             retyped = int(np.count_nonzero(old_types != new_types))
-            commands += cls.type_commands(self.ids, old_types, new_types)
+            moved = cls.retype(self.ids, old_types, new_types)
+            commands += moved.commands
             self.material.factors = new_map.levels.copy()
             commands += self.material.commands()
             self.class_map = new_map
@@ -370,7 +372,7 @@ class DissolutionChemistry(Chemistry):
         }
         if not (np.all(np.isfinite(self.xi)) and np.all(np.isfinite(self.target))):
             raise FloatingPointError(f"dissolution: non-finite state after chunk {self.chunk + 1}")
-        return ChunkUpdate(commands=commands, needs_setup=pushed, timestep=timestep), row
+        return ChunkUpdate(commands=commands, files=moved.files, needs_setup=pushed, timestep=timestep), row
 
     def _snapshot(self, ctx: ShearContext, step: int) -> None:
         p = self.p
