@@ -99,6 +99,15 @@ Bonds
   a dilating sample. Re-issuing it after every chunk (the earlier behaviour) kicked sigma3 by
   +10 % within 25 steps at every chunk end before any bond broke, and by up to +56 % when the
   sample dilated after bonds broke, ringing the stiff bonded block (±60 % swings).
+  **Once bonds break** the integral gain is raised by ``servo_integral_factor`` (default 40),
+  once, at the first chunk end that breaks a bond (one ``servo/ctrlParam``, one integral reset).
+  Measured cause of the sigma3 swings (docs/micp.md): not a loop too hot for the stiff block but
+  a wall that cannot follow the sample: fracture drives the lateral walls from ~0.1 to ~0.6 m/s
+  within ~1000 steps, and a PI servo tracks a wall acceleration a with a steady error a / G_i
+  (G_i = vel_max ki), ~10 % at the contact step's G_i. Raising P (x3) or I (x20 and more) from
+  the start of shear rings the intact block after the platens start (sigma3 +-100-500 % for the
+  first 0.2-0.7 % of strain, contact lost and regained); the same integral gains raised at the
+  first break are stable (x100 measured) and hold sigma3 within a few per cent.
   Re-deriving the per-step loop gains at the bonded dt instead (the earlier behaviour) makes
   the loop dt0/dt faster (P) and (dt0/dt)^2 faster (I) in physical time than the grains at the
   wall can follow: at full pore filling (dt0/dt ~ 28) a wall left the box with the default
@@ -198,6 +207,7 @@ class CementChemistry(Chemistry):
         self.release_start, self.release_k = np.zeros(0, dtype=np.int64), np.zeros(0)
         self.timestep = self.servo_dt = self.derived.timestep
         self.step_now = 0
+        self.servo_raised = False  # the lateral servo's integral gain raised (bonds have broken)
         self.last: dict[str, float] = {}
         self.notes: list[str] = []
 
@@ -325,7 +335,12 @@ class CementChemistry(Chemistry):
         return stable_timestep(self.derived.m_min, self.k_max(), self.scene.numerics.timestep_safety)
 
     def servo(self, dt: float) -> SetLateralServo:
-        return SetLateralServo(*bonded_lateral_servo(self.scene, self.derived, dt))
+        """The lateral servo at ``dt``: the contact step's physical gains, the integral gain raised by
+        ``micp.servo_integral_factor`` once bonds have started to break (module doc)."""
+        vmax, kp, ki = bonded_lateral_servo(self.scene, self.derived, dt)
+        if self.servo_raised:
+            ki *= self.p.servo_integral_factor
+        return SetLateralServo(vmax, kp, ki)
 
     # -- session 1 -> session 2 ----------------------------------------------------------------
 
@@ -361,6 +376,8 @@ class CementChemistry(Chemistry):
                 "spring_growth_law": p.spring_growth, "tensile_strength_Pa": p.tensile_strength,
                 "shear_strength_Pa": p.shear_strength, "shear_stiffness": p.shear_stiffness,
                 "cemented_friction": p.cemented_friction, "settle_steps": p.settle_steps,
+                "servo_integral_factor": p.servo_integral_factor,
+                "servo_integral_rule": "lateral ki x servo_integral_factor from the first chunk end that breaks a bond",
                 "harmonic_K": "k_n / 2 (E = K (r - r0)^2)",
                 "breakage_data": "bond/local force (+ pair/gran/local force_tangential) at chunk ends"}
 
@@ -545,6 +562,9 @@ class CementChemistry(Chemistry):
             self.load_ratio = np.where(self.intact, load, 0.0)
             if new.any():
                 intents += self._start_release(new, k_break, step)
+                if not self.servo_raised and self.p.servo_integral_factor != 1.0:
+                    self.servo_raised = True  # once: every fix_modify servo/ctrlParam resets the integral
+                    intents.append(self.servo(self.servo_dt))
         types = self.types_for(self.intact)
         if np.any(types != self.grain_types):  # a full run follows (new types, like a new topology)
             intents.append(SetGrainTypes(types, self.grain_types))
@@ -613,7 +633,7 @@ class CementChemistry(Chemistry):
                      "break_time_mech", "break_time_chem", "grain_types", "load_ratio", "release_start",
                      "release_k")
     _STATE_SCALARS = ("c_treat", "n_bonds", "c_now", "spring_growth", "radius_growth", "time_chem", "time_mech",
-                      "chunk", "timestep", "servo_dt", "step_now")
+                      "chunk", "timestep", "servo_dt", "step_now", "servo_raised")
 
     def get_state(self) -> dict[str, Any]:
         state: dict[str, Any] = {name: np.asarray(getattr(self, name)).copy() for name in self._STATE_ARRAYS}
@@ -628,6 +648,8 @@ class CementChemistry(Chemistry):
             state = {**state, "load_ratio": np.zeros(int(state["n_bonds"]))}
         if "servo_dt" not in state:  # ... or before the servo kept its treatment-time set-up
             state = {**state, "servo_dt": state["timestep"]}
+        if "servo_raised" not in state:  # ... or before the servo's integral gain followed the bond state
+            state = {**state, "servo_raised": False}
         if "release_start" not in state:  # ... or before broken bonds could be released over steps
             n = int(state["n_bonds"])
             state = {**state, "release_start": np.full(n, -1, dtype=np.int64), "release_k": np.zeros(n),
@@ -638,6 +660,7 @@ class CementChemistry(Chemistry):
             setattr(self, name, float(state[name]))
         self.chunk, self.n_bonds = int(state["chunk"]), int(state["n_bonds"])
         self.step_now = int(state["step_now"])
+        self.servo_raised = bool(state["servo_raised"])
         self.release_start = self.release_start.astype(np.int64)
         self.intact = self.intact.astype(bool)
         self.pairs = bondmod.BondPairs(np.asarray(state["pairs_i"], dtype=np.int64),

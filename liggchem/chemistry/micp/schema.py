@@ -47,6 +47,8 @@ class Micp(Section):
     shear_stiffness: bool = Field(True, description="represent the bond shear stiffness on cemented contacts")
     cemented_friction: float = Field(1.0, ge=0, description="friction between two cemented grains")
     settle_steps: int = Field(2000, ge=0, description="steps of settling at sigma0 after the treatment")
+    servo_integral_factor: float = Field(40.0, gt=0, le=1000, description="once bonds break: the lateral "
+                                         "servo's integral gain x this (1: the contact step's throughout)")
     release_steps: int = Field(0, ge=0, description="steps over which a broken bond's stiffness falls to 0 "
                                "(in RELEASE_STAGES equal steps; 0: at once)")
 
