@@ -143,6 +143,9 @@ SHEAR_KEYWORDS = "id force_tangential"
 GHOST_MARGIN = 1.25
 """Ghost cutoff / longest bond rest length on several MPI ranks (:meth:`CementChemistry.ghost_cutoff`)."""
 GROWTH_TOLERANCE = 1e-9
+SERVO_REFERENCE_WIDTH = 33.0
+"""Cell width (in slab thicknesses, ~mean diameters) at which micp.servo_integral_factor was measured
+(the paper cell); narrower cells get a proportionally smaller factor (:meth:`CementChemistry.servo`)."""
 RELEASE_STAGES = 10
 """A broken bond's stiffness falls to 0 in this many equal steps over micp.release_steps."""
 """Relative growth of the bond springs below which nothing is sent to the engine."""
@@ -208,6 +211,7 @@ class CementChemistry(Chemistry):
         self.timestep = self.servo_dt = self.derived.timestep
         self.step_now = 0
         self.servo_raised = False  # the lateral servo's integral gain raised (bonds have broken)
+        self.servo_width = 0.0  # the cell width at the start of shear (m; 0: not known yet)
         self.last: dict[str, float] = {}
         self.notes: list[str] = []
 
@@ -339,8 +343,15 @@ class CementChemistry(Chemistry):
         ``micp.servo_integral_factor`` once bonds have started to break (module doc)."""
         vmax, kp, ki = bonded_lateral_servo(self.scene, self.derived, dt)
         if self.servo_raised:
-            ki *= self.p.servo_integral_factor
+            ki *= self.integral_factor()
         return SetLateralServo(vmax, kp, ki)
+
+    def integral_factor(self) -> float:
+        """``micp.servo_integral_factor`` for this cell: the loop gain of a wall against the sample goes
+        like the sample's lateral stiffness over the wall force, ~ 1 / width, so a cell narrower than
+        SERVO_REFERENCE_WIDTH thicknesses gets the factor x width / reference (never below 1)."""
+        width = self.servo_width / self.thickness if self.servo_width > 0 else SERVO_REFERENCE_WIDTH
+        return max(1.0, self.p.servo_integral_factor * min(1.0, width / SERVO_REFERENCE_WIDTH))
 
     # -- session 1 -> session 2 ----------------------------------------------------------------
 
@@ -377,7 +388,8 @@ class CementChemistry(Chemistry):
                 "shear_strength_Pa": p.shear_strength, "shear_stiffness": p.shear_stiffness,
                 "cemented_friction": p.cemented_friction, "settle_steps": p.settle_steps,
                 "servo_integral_factor": p.servo_integral_factor,
-                "servo_integral_rule": "lateral ki x servo_integral_factor from the first chunk end that breaks a bond",
+                "servo_integral_rule": "lateral ki x servo_integral_factor x min(1, width / (33 t)) from the first chunk end that "
+                "breaks a bond",
                 "harmonic_K": "k_n / 2 (E = K (r - r0)^2)",
                 "breakage_data": "bond/local force (+ pair/gran/local force_tangential) at chunk ends"}
 
@@ -387,6 +399,7 @@ class CementChemistry(Chemistry):
         return {**super().attrs(), "micp_t_treat_s": self.p.t_treat, "micp_u_m": self.p.u_m}
 
     def after_consolidation(self, ctx: ShearContext) -> ChunkUpdate:
+        self.servo_width = float(ctx.w0)
         self._write_table(ctx)
         return ChunkUpdate(timestep=self.timestep)
 
@@ -562,7 +575,7 @@ class CementChemistry(Chemistry):
             self.load_ratio = np.where(self.intact, load, 0.0)
             if new.any():
                 intents += self._start_release(new, k_break, step)
-                if not self.servo_raised and self.p.servo_integral_factor != 1.0:
+                if not self.servo_raised and self.integral_factor() != 1.0:
                     self.servo_raised = True  # once: every fix_modify servo/ctrlParam resets the integral
                     intents.append(self.servo(self.servo_dt))
         types = self.types_for(self.intact)
@@ -633,7 +646,7 @@ class CementChemistry(Chemistry):
                      "break_time_mech", "break_time_chem", "grain_types", "load_ratio", "release_start",
                      "release_k")
     _STATE_SCALARS = ("c_treat", "n_bonds", "c_now", "spring_growth", "radius_growth", "time_chem", "time_mech",
-                      "chunk", "timestep", "servo_dt", "step_now", "servo_raised")
+                      "chunk", "timestep", "servo_dt", "step_now", "servo_raised", "servo_width")
 
     def get_state(self) -> dict[str, Any]:
         state: dict[str, Any] = {name: np.asarray(getattr(self, name)).copy() for name in self._STATE_ARRAYS}
@@ -649,7 +662,7 @@ class CementChemistry(Chemistry):
         if "servo_dt" not in state:  # ... or before the servo kept its treatment-time set-up
             state = {**state, "servo_dt": state["timestep"]}
         if "servo_raised" not in state:  # ... or before the servo's integral gain followed the bond state
-            state = {**state, "servo_raised": False}
+            state = {**state, "servo_raised": False, "servo_width": 0.0}
         if "release_start" not in state:  # ... or before broken bonds could be released over steps
             n = int(state["n_bonds"])
             state = {**state, "release_start": np.full(n, -1, dtype=np.int64), "release_k": np.zeros(n),
