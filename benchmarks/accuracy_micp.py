@@ -43,6 +43,8 @@ from tables import markdown_rows  # noqa: E402
 HERE = Path(__file__).resolve().parent
 SCENE = "micp_treated_dense"
 ADAPTIVE = ("shear.coupling='adaptive'", "shear.min_chunk_steps=100", "shear.max_chunk_steps=10000")
+SIGMA3_FROM = 0.002
+"""sigma3 statistics of docs/micp.md: samples from this axial strain on."""
 
 
 def grid(quick: bool) -> list[dict]:
@@ -57,16 +59,28 @@ def grid(quick: bool) -> list[dict]:
                       "extra": (*ADAPTIVE, f"shear.adaptive_tolerance={tol}")})
     for r in releases:  # broken bonds released over r steps, with fixed and with adaptive checks
         cases.append({"knob": "fixed + release", "chunk": 2000 if not quick else 1000, "release": r,
-                      "extra": fixed})
+                      "extra": (*fixed, "micp.servo_integral_factor=1")})
         cases.append({"knob": "adaptive tol=0.05 + release", "chunk": 1000, "release": r,
-                      "extra": (*ADAPTIVE, "shear.adaptive_tolerance=0.05")})
+                      "extra": (*ADAPTIVE, "shear.adaptive_tolerance=0.05", "micp.servo_integral_factor=1")})
+    # the scenes' checks (adaptive 0.05, 100-5000 steps, release 500) with the lateral servo's integral
+    # gain raised at the first break (micp.servo_integral_factor; 1 = the contact step's throughout)
+    scenes = ("shear.coupling='adaptive'", "shear.adaptive_tolerance=0.05", "shear.max_chunk_steps=5000")
+    for factor in ((1, 10, 40, 100) if not quick else (40,)):
+        cases.append({"knob": f"scenes' checks, servo x{factor}", "chunk": 1000, "release": 500,
+                      "extra": (*scenes, "shear.min_chunk_steps=100", f"micp.servo_integral_factor={factor}")})
+    # shorter checks while bonds break: the overload at a check against cost
+    for lo in ((50, 25) if not quick else ()):
+        cases.append({"knob": f"scenes' checks, min chunk {lo}", "chunk": 1000, "release": 500,
+                      "extra": (*scenes, f"shear.min_chunk_steps={lo}")})
     return cases
 
 
 def run_dir(work: Path, case: dict) -> Path:
     tol = [e.split("=")[1] for e in case["extra"] if e.startswith("shear.adaptive_tolerance")]
     name = f"adaptive-{tol[0]}" if tol else f"chunk{case['chunk']}"
-    return work / (name + (f"-release{case['release']}" if case["release"] else ""))
+    name = ("scenes-" if case["knob"].startswith("scenes'") else "") + name
+    tags = [e.split("=")[1] for e in case["extra"] if e.startswith(("shear.min_chunk_steps", "micp.servo_integral"))]
+    return work / (name + (f"-release{case['release']}" if case["release"] else "") + "".join(f"-{t}" for t in tags))
 
 
 def metrics(path: Path, sigma3: float) -> dict:
@@ -80,9 +94,12 @@ def metrics(path: Path, sigma3: float) -> dict:
     dev = t["sigma3_Pa"].to_numpy() / sigma3 - 1.0
     breaking = t["bonds_intact"].to_numpy() < t["bonds_intact"].iloc[0]
     after = dev[breaking] if breaking.any() else dev
+    shear = dev[t["eps_axial"].to_numpy() >= SIGMA3_FROM]  # docs/micp.md's statistic
     return {"peak_q": t["q_Pa"].max(), "final_q": t["q_Pa"].iloc[-1], "bonds_broken": int(np.count_nonzero(mode)),
             "final_eps_v": t["eps_vol"].iloc[-1], "sigma3_rms_dev": float(np.sqrt(np.mean(after ** 2))),
             "sigma3_worst_dev": float(np.max(np.abs(after))), "max_load_ratio_at_check": overload,
+            "sigma3_rms_dev_from_0.2pct": float(np.sqrt(np.mean(shear ** 2))),
+            "sigma3_worst_dev_from_0.2pct": float(np.max(np.abs(shear))),
             "chunks": n_chunks, "shear_wall_s": shear_wall,
             "wall_s": float(read_attrs(path / "results.h5").get("wall_clock_s", np.nan))}
 
@@ -139,7 +156,7 @@ def main() -> int:
     plt.close(fig)
 
     cols = ["knob", "chunk", "release", "chunks", "shear_wall_s", "bonds_broken", "max_load_ratio_at_check",
-            "sigma3_rms_dev", "sigma3_worst_dev", "err_peak_q", "err_final_q", "err_bonds_broken", "err_final_eps_v"]
+            "sigma3_rms_dev", "sigma3_worst_dev", "sigma3_rms_dev_from_0.2pct", "sigma3_worst_dev_from_0.2pct", "err_peak_q", "err_final_q", "err_bonds_broken", "err_final_eps_v"]
     lines = [f"# MICP: accuracy against cost of the breakage-check interval, measured {dt.date.today()}", "",
              f"Machine: {platform.machine()}, {os.cpu_count()} cores; {args.jobs} runs at a time; scene {SCENE}. "
              f"Command: `python benchmarks/accuracy_micp.py {'--quick ' if args.quick else ''}--strain {args.strain:g}"
