@@ -60,10 +60,12 @@ def cli_args(out: Path, overrides: list[str], *extra: str) -> list[str]:
     return args
 
 
-def kill_after_checkpoint(out: Path, overrides: list[str], index: int, timeout: float = 240.0) -> dict:
-    """Start a run, SIGKILL its process groups (the CLI and the engine) once checkpoint ``index``
-    exists and one more chunk has started; return the manifest left behind."""
-    proc = subprocess.Popen(cli_args(out, overrides), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+def kill_after_checkpoint(out: Path, overrides: list[str], index: int, timeout: float = 240.0,
+                          scene: str | None = None) -> dict:
+    """Start a run (of ``scene``, or the default), SIGKILL its process groups (the CLI and the
+    engine) once checkpoint ``index`` exists and one more chunk has started; return the manifest
+    left behind."""
+    proc = subprocess.Popen(cli_args(out, overrides, *([scene] if scene else [])), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     manifest = out / ckpt.MANIFEST
     deadline = time.monotonic() + timeout

@@ -41,7 +41,7 @@ from typing import Any, Callable
 import numpy as np
 
 from liggchem import __version__, macro
-from liggchem.chemistry.contract import Chemistry, Record, ShearContext, for_scene
+from liggchem.chemistry.contract import Chemistry, Record, SetLateralServo, ShearContext, for_scene
 from liggchem.errors import EngineError, OutputError
 from liggchem.liggghts import bonded
 from liggchem.liggghts import deck as deckmod
@@ -365,10 +365,11 @@ def resume(run_dir: Path, progress: Progress | None = None, chemistry: Chemistry
     diameters = _diameters(results, scene)
     setup_text = (run_dir / st.setup_file).read_text()
     keywords = meta.get("contact_keywords", _deck_keywords(setup_text))
+    resume_intents = chem.resume_intents()
     commands = (ckpt.resume_setup_commands(setup_text, manifest.restart)
                 + ckpt.resume_shear_commands((run_dir / st.shear_file).read_text(), st.h0, st.w0)
                 + (list(bonded.BOND_COMPUTES) if st.setup_file == deckmod.BONDED_SETUP else [])
-                + intentmod.translate(chem.resume_intents()).commands
+                + intentmod.translate(resume_intents).commands
                 + [f"timestep {st.dt:.10g}", *LATERAL_VARIABLES])
     (run_dir / RESUME_DECK).write_text(
         f"# liggchem {__version__}: resume of '{scene.name}' from checkpoint {manifest.index} "
@@ -399,7 +400,7 @@ def resume(run_dir: Path, progress: Progress | None = None, chemistry: Chemistry
                      stage="resume")
         engine.batch([f"include {RESUME_DECK}"], chunk="resume set-up")
         st.setup = True
-        seed = stages.servo_seed(derived, st) if seed_servo else None
+        seed = stages.servo_seed(derived, st, _servo_in_force(resume_intents)) if seed_servo else None
         if seed is not None:
             results.set_attrs({"servo_seed_bias": np.array(list(seed.values())),
                                "servo_seed_steps": stages.SEED_STEPS}, group="checkpoints")
@@ -407,6 +408,13 @@ def resume(run_dir: Path, progress: Progress | None = None, chemistry: Chemistry
 
     _plots(s)
     return _run_summary(s)
+
+
+def _servo_in_force(intents: list) -> SetLateralServo | None:
+    """The lateral servo the model sets on resume (the last SetLateralServo it returns), or None
+    when it sets none and the deck's servo stays."""
+    servos = [i for i in intents if isinstance(i, SetLateralServo)]
+    return servos[-1] if servos else None
 
 
 def _status(run_dir: Path) -> str:

@@ -420,17 +420,20 @@ def checkpoint(s: "Session", label: str) -> ckpt.Manifest:
     return manifest
 
 
-def servo_seed(derived, st: "ShearState") -> dict[str, float] | None:
+def servo_seed(derived, st: "ShearState", servo=None) -> dict[str, float] | None:
     """Bias factors b per lateral wall that re-seed the servos' integral after a restart.
 
-    The servo's integral gain in physical units is G_i = vel_max ki (the same at any bonded
-    time step, :func:`liggchem.chemistry.micp.model.bonded_lateral_servo`). A wall moving at
+    The servo's integral gain in physical units is G_i = vel_max ki: the deck's (the contact
+    step's, the same at any bonded time step, :func:`liggchem.chemistry.micp.model.bonded_lateral_servo`),
+    or that of ``servo``, the :class:`~liggchem.chemistry.contract.SetLateralServo` the model puts
+    in force on resume (a model may have raised it during the run). A wall moving at
     v_axis (velocity along its axis) holds the integral sum S = -v_axis F / G_i; k steps
     whose target force is F (1 + b / k) add -b F dt to the freshly reset sum, so
     b = v_axis / (G_i dt) seeds it (:func:`seed_targets`). None when no wall velocity was
     recorded or the servo has no integral term.
     """
-    g_i = derived.lateral_vel_max * derived.lateral_ki
+    g_i = (servo.vel_max * servo.ki if servo is not None
+           else derived.lateral_vel_max * derived.lateral_ki)
     if not st.lateral_velocity or g_i <= 0:
         return None
     return {wall: axis * v / (g_i * st.dt)

@@ -1,0 +1,67 @@
+"""Kill -9 and resume of a treated MICP run after its bonds have started to break.
+
+At the first break the model raises the lateral servo's integral gain
+(``micp.servo_integral_factor``); a resume must re-seed the servo's integral with the gain then in
+force, not the deck's. Seeded with the deck's gain, the walls get a kick of factor times the
+wall's speed on the first steps after the restart and the curve leaves the uninterrupted one at
+once. Metric as in test_checkpoint.py, over a shorter window: a fracturing cemented sample is
+far more chaotic than a granular one (the resumed curve is 6-8 % off within 0.6 % of strain
+whatever the seed), and the kick shows at once. Measured on this cell (checkpoint at step 3498):
+seeded with the gain in force, max |dq| / max q = 1.9 % and max |d eps_v| / eps_a = 0.13 % over
+0.1 % of strain after the checkpoint; seeded with the deck's gain (the defect), 14.4 % and 0.9 %.
+"""
+
+import shutil
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+import h5py
+import pytest
+
+from conftest import needs_liggghts
+from test_checkpoint import assert_contiguous, cli_args, curve_deviation, kill_after_checkpoint
+from liggchem import macro
+
+SHORT = 0.001
+"""Axial strain after the checkpoint over which the curves are compared."""
+LOW = ["consolidation.stress=1e5", "shear.confining_stress=1e5", "consolidation.vel_max=0.05",
+       "consolidation.rest_ratio=1e-3"]
+# 80 grains, treated 3.5 d, bonds of 200 kPa: the first break comes near step 2800 (chunk 3-4), the
+# checkpoint of chunk 5 after it
+CELL = ["scene=micp_treated_dense", "cell.n_grains=80", "shear.axial_strain_end=0.01", "output.sample_every=100",
+        "output.plots=false", "consolidation.check_every=1000", *LOW, "micp.settle_steps=500",
+        "micp.tensile_strength=2e5", "micp.shear_strength=2e5", "output.checkpoint_every=5"]
+
+
+@needs_liggghts
+@pytest.mark.engine
+def test_treated_run_killed_after_the_servo_raise_resumes_to_the_uninterrupted_curve(tmp_path):
+    scene, overrides = CELL[0].split("=")[1], CELL[1:]
+    with ThreadPoolExecutor(1) as pool:
+        ref = pool.submit(subprocess.run, cli_args(tmp_path / "ref", overrides, scene), capture_output=True,
+                          text=True, timeout=300)
+        manifest = kill_after_checkpoint(tmp_path / "cut", overrides, index=5, scene=scene)
+        done = ref.result()
+    assert done.returncode == 0, done.stderr[-2000:]
+    shutil.copytree(tmp_path / "cut", tmp_path / "killed")
+    resumed = subprocess.run([sys.executable, "-m", "liggchem", "run", "--quiet", "--resume", str(tmp_path / "cut")],
+                             capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    with h5py.File(tmp_path / "ref" / "results.h5", "r") as f:
+        raised = [n for n in f["chemistry"].attrs if "servo" in n]
+        assert f["chemistry"].attrs["servo_integral_factor"] > 1, raised
+    with h5py.File(tmp_path / "cut" / "results.h5", "r") as f:
+        bias = f["checkpoints"].attrs.get("servo_seed_bias")
+    assert bias is not None, "the resume seeded no servo integral"
+    every = int(macro.read_macro_csv(tmp_path / "ref" / "macro.csv")["step"].diff().iloc[1])
+    ref_t = assert_contiguous(tmp_path / "ref", every)
+    res_t = assert_contiguous(tmp_path / "cut", every)
+    before = ref_t["step"].to_numpy() <= manifest["step"]
+    assert res_t[before].equals(ref_t[before])
+    eps_ck = ref_t["eps_axial"][before].iloc[-1]
+    window = (~before) & (ref_t["eps_axial"].to_numpy() <= eps_ck + SHORT)
+    dq, dv = curve_deviation(ref_t, res_t, window)
+    print(f"\nmicp treated: checkpoint at step {manifest['step']}: max|dq|/max q = {100 * dq:.3f} %, "
+          f"max|d eps_v|/eps_a = {100 * dv:.3f} % within {SHORT} axial strain after it; seed bias {bias}")
+    assert dq < 0.05 and dv < 0.005
