@@ -22,7 +22,10 @@ CASES = {
     "micp": ("micp_treated_dense", [
         "cell.n_grains=80", "shear.axial_strain_end=0.01", "output.sample_every=100", "output.plots=false",
         "consolidation.check_every=1000", *LOW, "micp.settle_steps=500", "micp.tensile_strength=2e5",
-        "micp.shear_strength=2e5"]),
+        "micp.shear_strength=2e5",
+        # the servo's integral raise at the first break (issue 16, after the reference was made) is
+        # physics, not layout: the case keeps the servo the reference ran with
+        "micp.servo_integral_factor=1"]),
 }
 
 
