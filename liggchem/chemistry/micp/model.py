@@ -143,12 +143,12 @@ SHEAR_KEYWORDS = "id force_tangential"
 GHOST_MARGIN = 1.25
 """Ghost cutoff / longest bond rest length on several MPI ranks (:meth:`CementChemistry.ghost_cutoff`)."""
 GROWTH_TOLERANCE = 1e-9
+"""Relative growth of the bond springs below which nothing is sent to the engine."""
+RELEASE_STAGES = 10
+"""A broken bond's stiffness falls to 0 in this many equal steps over micp.release_steps."""
 SERVO_REFERENCE_WIDTH = 33.0
 """Cell width (in slab thicknesses, ~mean diameters) at which micp.servo_integral_factor was measured
 (the paper cell); narrower cells get a proportionally smaller factor (:meth:`CementChemistry.servo`)."""
-RELEASE_STAGES = 10
-"""A broken bond's stiffness falls to 0 in this many equal steps over micp.release_steps."""
-"""Relative growth of the bond springs below which nothing is sent to the engine."""
 
 
 class NoBondsWarning(UserWarning):
