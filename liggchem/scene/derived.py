@@ -104,6 +104,43 @@ MIN_VOID_RATIO = 0.25
 """Below it the generator cannot place grains without overlaps (2D random close packing: e ~ 0.2)."""
 
 
+MAX_CONSOLIDATION_LOOP_GAIN = 0.1
+"""Largest per-step loop gain of the stage-1 servo walls (:func:`consolidation_loop_gain`).
+Measured (benchmarks/stage1.py, benchmarks/RESULTS.md section 8): 0.061 (the defaults: 0.5 m/s
+at 1 MPa, 0.05 m/s at 100 kPa) and 0.09 (0.74 m/s at 1 MPa) converge; 0.12 (platens at twice the
+speed, at 1 MPa and at 100 kPa), 0.19 (0.158 m/s at 100 kPa) and 0.24 (2 m/s at 1 MPa, 10,000 and 40,000 grains) lock
+the walls in a limit cycle near twice sigma0 that never converges."""
+
+
+def consolidation_loop_gain(scene: "Scene", d: Derived) -> float:
+    """The stage-1 servo's loop gain per step, g = vel_max kp kn dt / (sigma0 t^2).
+
+    The servo moves a wall at v = vel_max kp e (e the relative force error, clipped at
+    vel_max); a wall pressing grains of stiffness kn at the force sigma0 t d per contact (d ~ t)
+    changes e by g e per step (the lateral servo's rule, :func:`lateral_servo`)."""
+    c = scene.consolidation
+    return c.vel_max * c.kp * d.kn * d.timestep / (c.stress * d.thickness ** 2)
+
+
+def check_consolidation_servo(scene: "Scene", d: Derived) -> None:
+    """Refuse stage-1 servo settings whose loop gain exceeds MAX_CONSOLIDATION_LOOP_GAIN, naming
+    the field the user set (consolidation.vel_max or .kp, else consolidation.stress: the default
+    0.5 m/s is the speed for 1 MPa)."""
+    g = consolidation_loop_gain(scene, d)
+    if g <= MAX_CONSOLIDATION_LOOP_GAIN:
+        return
+    c, defaults = scene.consolidation, type(scene.consolidation)()
+    fastest = MAX_CONSOLIDATION_LOOP_GAIN * c.stress * d.thickness ** 2 / (c.kp * d.kn * d.timestep)
+    field, value = (("consolidation.vel_max", c.vel_max) if c.vel_max != defaults.vel_max else
+                    ("consolidation.kp", c.kp) if c.kp != defaults.kp else
+                    ("consolidation.stress", c.stress) if c.stress != defaults.stress else
+                    ("consolidation.vel_max", c.vel_max))
+    raise SceneError(field, value, f"stage-1 servo settings with loop gain vel_max*kp*kn*dt/(sigma0*t^2) <= "
+                     f"{MAX_CONSOLIDATION_LOOP_GAIN:g} per step (these give {g:.3g}: the walls would lock near "
+                     f"2x sigma0 and never converge); here consolidation.vel_max <= {fastest:.3g} m/s at "
+                     f"kp = {c.kp:g}, e.g. vel_max 0.5 m/s per MPa of consolidation.stress")
+
+
 def check_consistency(scene: "Scene") -> Derived:
     """What the derived values imply (cell size, step counts, wall speeds), checked before anything
     runs, each refusal naming the field a user sets; returns the derived values.
@@ -146,6 +183,7 @@ def check_consistency(scene: "Scene") -> Derived:
     if scene.consolidation.vel_max >= limit:
         raise SceneError("consolidation.vel_max", scene.consolidation.vel_max,
                          f"a speed below skin/(2 dt) = {limit:.4g} m/s")
+    check_consolidation_servo(scene, d)
     if platen >= limit:
         field, value = (("cell.n_grains", cell.n_grains) if sh.inertial_number == type(sh)().inertial_number
                         and cell.n_grains != defaults.n_grains else ("shear.inertial_number", sh.inertial_number))

@@ -1,0 +1,225 @@
+"""Stage 1 (isotropic consolidation): where its steps go, and what each way of shortening it does.
+
+Renders the paper cell at 1 MPa (``paper_biaxial``) and the MICP cell at 100 kPa
+(``micp_untreated_dense``, and for one row ``micp_untreated_loose``), then runs stage-1-only
+variants of the rendered deck by hand (the real binary, one process per variant, two at a time)
+and reads each variant's consolidation samples: steps to converge, porosity, mean coordination,
+worst wall deviation and v_rms at the end, and the steps spent before the first wall reached
+90 % of sigma0 (the approach) against after it (settling).
+
+Variants (all on the same generated specimen unless said):
+- ``current``: the deck as rendered (bang-bang-like P servo, kp 1, vel_max 0.5 m/s at 1 MPa and
+  0.05 m/s at 100 kPa; converged when every wall is within 0.5 % and v_rms < 1e-4 sqrt(sigma0/rho),
+  checked every 2000 steps).
+- ``rest_1e-3``: rest when v_rms < 1e-3 sqrt(sigma0/rho), checked every 500 steps.
+- ``dense_generation``: the generator places the grains at e = 0.27 instead of 0.54.
+- ``viscous``: ``fix viscous`` (damping time 200 steps for the mean grain) through all of stage 1;
+  ``viscous+rest_1e-3`` with the relaxed rest criterion too.
+- ``gentle_servo``: once every wall is within 2 %, the servo's gain drops 30x (locally stable).
+- ``fast_platens``: platens at twice the lateral speed (equal strain rates in both directions).
+- ``fast_approach``: 10x wall speed until any wall feels 5 % of sigma0 (100 kPa only).
+- ``growth``: radius expansion with ``fix adapt ... atom diameter`` (the grains grow into a box
+  sized for e = 0.21).
+
+Usage: python benchmarks/stage1.py [--quick] [--max-steps N]; writes results/stage1.md and .csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from tables import markdown_rows  # noqa: E402
+
+OUT = HERE / "results"
+WALLS = ("left", "right", "bottom", "top")
+
+
+def render(scene: str, out: Path, overrides: list[str]) -> Path:
+    cmd = [sys.executable, "-m", "liggchem", "render", scene, str(out)]
+    for o in overrides:
+        cmd += ["--set", o]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return out
+
+
+def _sample_line(cons: str) -> str:
+    return next(line for line in cons.splitlines() if line.startswith("fix             sample"))
+
+
+def _edit_consolidation(cons: str, rest: float | None = None, check: int | None = None,
+                        max_checks: int | None = None) -> str:
+    if rest is not None:
+        cons = re.sub(r"\(v_vrms<[0-9.e+-]*\)", f"(v_vrms<{rest:.8g})", cons)
+    if check is not None:
+        cons = cons.replace("run             2000", f"run             {check}")
+    if max_checks is not None:
+        cons = re.sub(r"variable        check loop \d+", f"variable        check loop {max_checks}", cons)
+    return cons
+
+
+def build(kind: str, src: Path, dst: Path, sigma0: float, max_steps: int) -> Path:
+    """Copy the rendered deck ``src`` to ``dst`` and write its stage-1-only variant ``in.s1``."""
+    shutil.copytree(src, dst)
+    setup = (dst / "in.setup").read_text()
+    cons = (dst / "in.consolidate").read_text()
+    rest0 = float(re.search(r"\(v_vrms<([0-9.e+-]*)\)", cons).group(1))
+    vel = float(re.search(r"vel_max ([0-9.e+-]+)", setup).group(1))
+    n = int((dst / "specimen.data").read_text().split("\n")[2].split()[0])
+    check = 2000
+    pre: list[str] = []
+    if kind == "rest_1e-3":
+        cons, check = _edit_consolidation(cons, rest=10 * rest0, check=500), 500
+    elif kind in ("viscous", "viscous+rest_1e-3"):
+        if kind != "viscous":
+            cons, check = _edit_consolidation(cons, rest=10 * rest0, check=500), 500
+        m = float(re.search(r"vrms equal sqrt\(2\*c_ke/([0-9.e+-]+)\)", setup).group(1)) / n
+        dt = float(re.search(r"timestep\s+([0-9.e+-]+)", setup).group(1))
+        pre.append(f"fix             lgc_damp all viscous {m / (200 * dt):.6g}")
+    elif kind == "fast_platens":
+        pre += [f"fix_modify      {w} servo/vel_max {2 * vel:.6g}" for w in ("bottom", "top")]
+    elif kind == "gentle_servo":
+        near = "*".join(f"(abs(v_s_{w}/{sigma0:g}-1)<0.02)" for w in WALLS)
+        pre += [f"variable        lgc_near equal {near}", "variable        a loop 100000", "label           la",
+                "run             500", 'if              "${lgc_near} > 0.5" then "jump SELF ladone"',
+                "next            a", "jump            SELF la", "label           ladone",
+                *[f"fix_modify      {w} servo/ctrlParam {1 / 30:.6g} 0 0" for w in WALLS]]
+    elif kind == "fast_approach":
+        hit = "+".join(f"(abs(v_s_{w})>{0.05 * sigma0:g})" for w in WALLS)
+        pre += [*[f"fix_modify      {w} servo/vel_max {10 * vel:.6g}" for w in WALLS],
+                f"variable        lgc_hit equal {hit}", "variable        a loop 100000", "label           la",
+                "run             100", 'if              "${lgc_hit} > 0.5" then "jump SELF ladone"',
+                "next            a", "jump            SELF la", "label           ladone",
+                *[f"fix_modify      {w} servo/vel_max {vel:.6g}" for w in WALLS]]
+    elif kind == "growth":
+        a = math.sqrt(1.21 / 1.54)  # grains and box scaled by a; grains grow back by 1/a: e = 0.21
+        _scale_specimen(dst, a)
+        setup = (dst / "in.setup").read_text()
+        pre += [f"variable        lgc_f equal {(1 / a) ** (1 / (20 * 501)):.17g}",
+                "fix             lgc_grow all adapt 1 atom diameter v_lgc_f scale yes reset no",
+                "variable        g loop 20", "label           lg", "run             500", "next            g",
+                "jump            SELF lg", "unfix           lgc_grow"]
+    cons = _edit_consolidation(cons, max_checks=max(1, max_steps // check))
+    sample = _sample_line(cons)
+    body = cons.replace(sample + "\n", "")
+    (dst / "in.s1").write_text("\n".join(["include in.setup", sample, *pre, body]))
+    return dst
+
+
+def _scale_specimen(d: Path, a: float) -> None:
+    """Scale the specimen's positions and diameters and the walls by ``a`` (a similar packing)."""
+    text = (d / "specimen.data").read_text().split("\n")
+    start = text.index("Atoms") + 2
+    for i in range(start, len(text)):
+        p = text[i].split()
+        if len(p) == 7:
+            p[2], p[4], p[5] = (f"{float(p[k]) * a:.15g}" for k in (2, 4, 5))
+            text[i] = " ".join(p)
+    (d / "specimen.data").write_text("\n".join(text))
+    for w in WALLS:
+        f = d / "walls" / f"{w}.stl"
+        f.write_text(re.sub(r"vertex ([^\n]+)", lambda m: "vertex " + " ".join(
+            f"{float(x) * a:.15g}" for x in m.group(1).split()), f.read_text()))
+    setup = (d / "in.setup").read_text()
+    setup = re.sub(r"com ([-0-9.e ]+) ctrlPV",
+                   lambda m: "com " + " ".join(f"{float(x) * a:.15g}" for x in m.group(1).split()) + " ctrlPV", setup)
+    (d / "in.setup").write_text(setup)
+
+
+def run_variant(d: Path, sigma0: float, solid_area: float) -> dict:
+    t0 = time.monotonic()
+    with open(d / "screen.txt", "wb") as screen:  # raw bytes: an aborting engine may print garbage
+        proc = subprocess.run(["liggghts", "-in", "in.s1", "-log", "log.s1"], cwd=d, stdout=screen,
+                              stderr=subprocess.STDOUT)
+    wall = time.monotonic() - t0
+    log = (d / "log.s1").read_text(errors="replace") if (d / "log.s1").exists() else ""
+    done = [line.split() for line in log.splitlines() if line.startswith("LIGGCHEM_CONSOLIDATED")]
+    row = {"wall_s": wall, "exit": proc.returncode}
+    f = d / "consolidation_samples.txt"
+    a = np.loadtxt(f, skiprows=1, ndmin=2) if f.exists() and f.stat().st_size > 200 else np.empty((0, 10))
+    if proc.returncode != 0 or not len(a):
+        row.update(converged=False, note=f"engine exit {proc.returncode} after {len(a)} samples")
+        return row
+    n = int((d / "specimen.data").read_text().split("\n")[2].split()[0])
+    s = np.abs(a[:, 4:8]) / sigma0
+    reached = np.flatnonzero((s > 0.9).any(axis=1))
+    last = a[-1]
+    row.update(converged=bool(done) and float(done[-1][2]) > 0.5, steps=int(done[-1][1]) if done else int(last[0]),
+               approach_steps=int(a[reached[0], 0]) if len(reached) else np.nan,
+               porosity=1 - solid_area / (last[2] * last[3]), coordination=last[8] / n,
+               worst_wall_dev=float(np.abs(s[-1] - 1).max()), v_rms=last[9])
+    return row
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the current deck and rest_1e-3 only")
+    ap.add_argument("--only", nargs="+", help="these variants only (and 'current' for the ratios)")
+    ap.add_argument("--max-steps", type=int, default=400_000, help="give up a variant after this many steps")
+    args = ap.parse_args(argv)
+    import json
+
+    cells = {"1 MPa": ("paper_biaxial", 1e6), "100 kPa": ("micp_untreated_dense", 1e5)}
+    kinds = ["current", "rest_1e-3"] if args.quick else [
+        "current", "rest_1e-3", "dense_generation", "viscous", "gentle_servo", "fast_platens", "fast_approach",
+        "growth", "viscous+rest_1e-3"]
+    if args.only:
+        kinds = ["current", *[k for k in args.only if k != "current"]]
+    jobs = []
+    with tempfile.TemporaryDirectory(prefix="liggchem-stage1-") as tmp:
+        tmp = Path(tmp)
+        for label, (scene, sigma0) in cells.items():
+            base = render(scene, tmp / f"{scene}-render", [])
+            dense = render(scene, tmp / f"{scene}-dense", ["cell.void_ratio=0.27"]) if "dense_generation" in kinds else None
+            for kind in kinds:
+                if kind == "fast_approach" and sigma0 >= 1e6:
+                    continue
+                src = dense if kind == "dense_generation" else base
+                solid = json.loads((src / "deck.json").read_text())["solid_area_m2"]
+                d = build(kind, src, tmp / f"{scene}-{kind}", sigma0, args.max_steps)
+                jobs.append((label, scene, kind, d, sigma0, solid))
+        if not args.quick and not args.only:
+            base = render("micp_untreated_loose", tmp / "loose-render", [])
+            solid = json.loads((base / "deck.json").read_text())["solid_area_m2"]
+            for kind in ("current", "rest_1e-3"):
+                jobs.append(("100 kPa loose", "micp_untreated_loose", kind,
+                             build(kind, base, tmp / f"loose-{kind}", 1e5, args.max_steps), 1e5, solid))
+        with ThreadPoolExecutor(2) as pool:
+            rows = list(pool.map(lambda j: {"cell": j[0], "scene": j[1], "variant": j[2],
+                                            **run_variant(j[3], j[4], j[5])}, jobs))
+    table = pd.DataFrame(rows)
+    if args.only and (OUT / "stage1.csv").exists():  # merge into the previous full table
+        old = pd.read_csv(OUT / "stage1.csv")
+        keep = ~old.set_index(["cell", "variant"]).index.isin(table.set_index(["cell", "variant"]).index)
+        table = pd.concat([old[keep], table], ignore_index=True)
+    for cell in table["cell"].unique():
+        ref = table[(table["cell"] == cell) & (table["variant"] == "current")]
+        if len(ref) and "steps" in table:
+            table.loc[table["cell"] == cell, "steps_ratio"] = float(ref["steps"].iloc[0]) / table.loc[
+                table["cell"] == cell, "steps"]
+    OUT.mkdir(exist_ok=True)
+    table.to_csv(OUT / "stage1.csv", index=False, float_format="%.6g")
+    head = (f"# Stage 1 variants (`benchmarks/stage1.py`)\n\n{time.strftime('%Y-%m-%d')}, {platform.machine()}, "
+            f"{platform.processor() or 'cpu'}, 2 cores, two variants at a time; seed 12345 of each scene; a variant "
+            f"that has not converged after {args.max_steps} steps is stopped. steps_ratio = current / variant "
+            f"(above 1: fewer steps).\n\n")
+    (OUT / "stage1.md").write_text(head + "\n".join(markdown_rows(table, digits=4)) + "\n")
+    print(table.to_string())
+
+
+if __name__ == "__main__":
+    main()
