@@ -16,6 +16,8 @@ Variants (all on the same generated specimen unless said):
 - ``viscous``: ``fix viscous`` (damping time 200 steps for the mean grain) through all of stage 1;
   ``viscous+rest_1e-3`` with the relaxed rest criterion too.
 - ``gentle_servo``: once every wall is within 2 %, the servo's gain drops 30x (locally stable).
+- ``gain_0.09+rest_1e-3``: all walls 1.48x faster (servo loop gain 0.09 per step instead of
+  0.061, the most the scene check allows with margin), relaxed rest criterion.
 - ``fast_platens``: platens at twice the lateral speed (equal strain rates in both directions).
 - ``fast_approach``: 10x wall speed until any wall feels 5 % of sigma0 (100 kPa only).
 - ``growth``: radius expansion with ``fix adapt ... atom diameter`` (the grains grow into a box
@@ -47,6 +49,8 @@ from tables import markdown_rows  # noqa: E402
 
 OUT = HERE / "results"
 WALLS = ("left", "right", "bottom", "top")
+COLUMNS = ["cell", "scene", "variant", "wall_s", "exit", "converged", "steps", "approach_steps", "porosity",
+           "coordination", "worst_wall_dev", "v_rms", "note"]
 
 
 def render(scene: str, out: Path, overrides: list[str]) -> Path:
@@ -90,6 +94,9 @@ def build(kind: str, src: Path, dst: Path, sigma0: float, max_steps: int) -> Pat
         m = float(re.search(r"vrms equal sqrt\(2\*c_ke/([0-9.e+-]+)\)", setup).group(1)) / n
         dt = float(re.search(r"timestep\s+([0-9.e+-]+)", setup).group(1))
         pre.append(f"fix             lgc_damp all viscous {m / (200 * dt):.6g}")
+    elif kind == "gain_0.09+rest_1e-3":  # the fastest walls the scene check allows, relaxed rest
+        cons, check = _edit_consolidation(cons, rest=10 * rest0, check=500), 500
+        pre += [f"fix_modify      {w} servo/vel_max {vel * 0.09 / 0.0608:.6g}" for w in WALLS]
     elif kind == "fast_platens":
         pre += [f"fix_modify      {w} servo/vel_max {2 * vel:.6g}" for w in ("bottom", "top")]
     elif kind == "gentle_servo":
@@ -168,15 +175,18 @@ def run_variant(d: Path, sigma0: float, solid_area: float) -> dict:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the current deck and rest_1e-3 only")
+    ap.add_argument("--cells", nargs="+", choices=["1 MPa", "100 kPa"], default=["1 MPa", "100 kPa"],
+                    help="the cells to run (and the loose 100 kPa rows with '100 kPa')")
     ap.add_argument("--only", nargs="+", help="these variants only (and 'current' for the ratios)")
-    ap.add_argument("--max-steps", type=int, default=400_000, help="give up a variant after this many steps")
+    ap.add_argument("--max-steps", type=int, default=450_000, help="give up a variant after this many steps")
     args = ap.parse_args(argv)
     import json
 
-    cells = {"1 MPa": ("paper_biaxial", 1e6), "100 kPa": ("micp_untreated_dense", 1e5)}
+    cells = {k: v for k, v in {"1 MPa": ("paper_biaxial", 1e6), "100 kPa": ("micp_untreated_dense", 1e5)}.items()
+             if k in args.cells}
     kinds = ["current", "rest_1e-3"] if args.quick else [
-        "current", "rest_1e-3", "dense_generation", "viscous", "gentle_servo", "fast_platens", "fast_approach",
-        "growth", "viscous+rest_1e-3"]
+        "current", "rest_1e-3", "gain_0.09+rest_1e-3", "dense_generation", "viscous", "viscous+rest_1e-3",
+        "gentle_servo", "fast_approach", "growth", "fast_platens"]
     if args.only:
         kinds = ["current", *[k for k in args.only if k != "current"]]
     jobs = []
@@ -192,17 +202,27 @@ def main(argv=None) -> None:
                 solid = json.loads((src / "deck.json").read_text())["solid_area_m2"]
                 d = build(kind, src, tmp / f"{scene}-{kind}", sigma0, args.max_steps)
                 jobs.append((label, scene, kind, d, sigma0, solid))
-        if not args.quick and not args.only:
+        if not args.quick and not args.only and "100 kPa" in args.cells:
             base = render("micp_untreated_loose", tmp / "loose-render", [])
             solid = json.loads((base / "deck.json").read_text())["solid_area_m2"]
             for kind in ("current", "rest_1e-3"):
                 jobs.append(("100 kPa loose", "micp_untreated_loose", kind,
                              build(kind, base, tmp / f"loose-{kind}", 1e5, args.max_steps), 1e5, solid))
+        partial = OUT / "stage1.partial.csv"
+        partial.unlink(missing_ok=True)
+
+        def one(j):
+            row = {"cell": j[0], "scene": j[1], "variant": j[2], **run_variant(j[3], j[4], j[5])}
+            print(row, flush=True)
+            pd.DataFrame([row], columns=COLUMNS).to_csv(partial, mode="a", header=not partial.exists(), index=False)
+            return row
+
+        OUT.mkdir(exist_ok=True)
         with ThreadPoolExecutor(2) as pool:
-            rows = list(pool.map(lambda j: {"cell": j[0], "scene": j[1], "variant": j[2],
-                                            **run_variant(j[3], j[4], j[5])}, jobs))
-    table = pd.DataFrame(rows)
-    if args.only and (OUT / "stage1.csv").exists():  # merge into the previous full table
+            rows = list(pool.map(one, jobs))
+        partial.unlink(missing_ok=True)
+    table = pd.DataFrame(rows, columns=COLUMNS)
+    if (args.only or len(args.cells) < 2) and (OUT / "stage1.csv").exists():  # merge into the previous table
         old = pd.read_csv(OUT / "stage1.csv")
         keep = ~old.set_index(["cell", "variant"]).index.isin(table.set_index(["cell", "variant"]).index)
         table = pd.concat([old[keep], table], ignore_index=True)
