@@ -37,9 +37,9 @@ from tables import markdown_rows, merge_sizes  # noqa: E402
 from liggchem.scene import derive, load  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-# vel_max 0.74 m/s: the fastest the scene check allows at 1 MPa (loop gain 0.09 per step); the 1-2 m/s
-# used before locked the walls near 2x sigma0 at 10,000 and 40,000 grains (RESULTS.md section 8)
-FAST_CONSOLIDATION = ["cell.void_ratio=0.3", "consolidation.vel_max=0.74", "consolidation.tolerance=0.05",
+# the default wall speed (loop gain 0.061 per step): the 1-2 m/s used before locked the walls near
+# 2x sigma0 at 10,000 and 40,000 grains (RESULTS.md section 8), and the scene check now refuses them
+FAST_CONSOLIDATION = ["cell.void_ratio=0.3", "consolidation.tolerance=0.05",
                       "consolidation.rest_ratio=0.01", "consolidation.max_steps=200000",
                       "consolidation.check_every=2000"]
 

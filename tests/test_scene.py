@@ -61,10 +61,10 @@ BAD = [
     (["numerics.timestep_safety=2"], "numerics.timestep_safety", "<= 0.5"),
     (["output.plots=3"], "output.plots", "true or false"),
     (["consolidation.vel_max=1000"], "consolidation.vel_max", "skin/(2 dt)"),
-    # stage-1 servo loop gain above 0.1 per step: the walls lock near 2x sigma0 (RESULTS.md section 8)
-    (["consolidation.vel_max=2.0"], "consolidation.vel_max", "vel_max <= 0.8"),
+    # stage-1 servo loop gain above 0.07 per step: the walls can lock near 2x sigma0 (RESULTS.md section 8)
+    (["consolidation.vel_max=0.74"], "consolidation.vel_max", "vel_max <= 0.57"),
     (["consolidation.kp=3"], "consolidation.kp", "loop gain"),
-    (["consolidation.stress=1e5", "shear.confining_stress=1e5"], "consolidation.stress", "vel_max <= 0.08"),
+    (["consolidation.stress=1e5", "shear.confining_stress=1e5"], "consolidation.stress", "vel_max <= 0.057"),
     (["cell.density=true"], "cell.density", "a number"),
     (["cell=3"], "cell", "section"),
 ]

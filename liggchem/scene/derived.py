@@ -104,12 +104,15 @@ MIN_VOID_RATIO = 0.25
 """Below it the generator cannot place grains without overlaps (2D random close packing: e ~ 0.2)."""
 
 
-MAX_CONSOLIDATION_LOOP_GAIN = 0.1
+MAX_CONSOLIDATION_LOOP_GAIN = 0.07
 """Largest per-step loop gain of the stage-1 servo walls (:func:`consolidation_loop_gain`).
 Measured (benchmarks/stage1.py, benchmarks/RESULTS.md section 8): 0.061 (the defaults: 0.5 m/s
-at 1 MPa, 0.05 m/s at 100 kPa) and 0.09 (0.74 m/s at 1 MPa) converge; 0.12 (platens at twice the
-speed, at 1 MPa and at 100 kPa), 0.19 (0.158 m/s at 100 kPa) and 0.24 (2 m/s at 1 MPa, 10,000 and 40,000 grains) lock
-the walls in a limit cycle near twice sigma0 that never converges."""
+at 1 MPa, 0.05 m/s at 100 kPa) converges on every cell, seed and rank count run here; 0.09
+(0.74 m/s at 1 MPa) converged on two seeds of the paper cell but locked the top wall between
+0.6 and 1.3 sigma0 for 1.96 million steps on the third; 0.12 (platens at twice the speed, at 1 MPa
+and at 100 kPa), 0.19 (0.158 m/s at 100 kPa), 0.24 (2 m/s at 1 MPa, 10,000 and 40,000 grains) and
+0.61 (100 kPa with 0.5 m/s) lock the walls in a limit cycle near twice sigma0 that never
+converges."""
 
 
 def consolidation_loop_gain(scene: "Scene", d: Derived) -> float:
