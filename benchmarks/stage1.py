@@ -179,7 +179,16 @@ def main(argv=None) -> None:
                     help="the cells to run (and the loose 100 kPa rows with '100 kPa')")
     ap.add_argument("--only", nargs="+", help="these variants only (and 'current' for the ratios)")
     ap.add_argument("--max-steps", type=int, default=450_000, help="give up a variant after this many steps")
+    ap.add_argument("--table-only", action="store_true",
+                    help="rewrite results/stage1.md from results/stage1.csv and the rows of an interrupted "
+                         "run (results/stage1.partial.csv), running nothing")
     args = ap.parse_args(argv)
+    if args.table_only:
+        parts = [pd.read_csv(f) for f in (OUT / "stage1.csv", OUT / "stage1.partial.csv") if f.exists()]
+        table = pd.concat(parts, ignore_index=True).drop_duplicates(["cell", "variant"], keep="last")
+        (OUT / "stage1.partial.csv").unlink(missing_ok=True)
+        write_table(table, args.max_steps)
+        return
     import json
 
     cells = {k: v for k, v in {"1 MPa": ("paper_biaxial", 1e6), "100 kPa": ("micp_untreated_dense", 1e5)}.items()
@@ -226,19 +235,34 @@ def main(argv=None) -> None:
         old = pd.read_csv(OUT / "stage1.csv")
         keep = ~old.set_index(["cell", "variant"]).index.isin(table.set_index(["cell", "variant"]).index)
         table = pd.concat([old[keep], table], ignore_index=True)
+    write_table(table, args.max_steps)
+    print(table.to_string())
+
+
+def write_table(table: pd.DataFrame, max_steps: int) -> None:
+    """results/stage1.csv and .md, with steps_ratio = current / variant per cell."""
+    table = table.copy()
+    table["steps_ratio"] = np.nan
     for cell in table["cell"].unique():
         ref = table[(table["cell"] == cell) & (table["variant"] == "current")]
-        if len(ref) and "steps" in table:
-            table.loc[table["cell"] == cell, "steps_ratio"] = float(ref["steps"].iloc[0]) / table.loc[
-                table["cell"] == cell, "steps"]
+        if len(ref):
+            mine = table["cell"] == cell
+            table.loc[mine, "steps_ratio"] = float(ref["steps"].iloc[0]) / table.loc[mine, "steps"].astype(float)
+    table = table.sort_values(["cell", "steps_ratio"], ascending=[True, False], na_position="last")
     OUT.mkdir(exist_ok=True)
     table.to_csv(OUT / "stage1.csv", index=False, float_format="%.6g")
     head = (f"# Stage 1 variants (`benchmarks/stage1.py`)\n\n{time.strftime('%Y-%m-%d')}, {platform.machine()}, "
-            f"{platform.processor() or 'cpu'}, 2 cores, two variants at a time; seed 12345 of each scene; a variant "
-            f"that has not converged after {args.max_steps} steps is stopped. steps_ratio = current / variant "
-            f"(above 1: fewer steps).\n\n")
-    (OUT / "stage1.md").write_text(head + "\n".join(markdown_rows(table, digits=4)) + "\n")
-    print(table.to_string())
+            f"{platform.processor() or 'cpu'}, 2 cores shared with other jobs (the steps are deterministic, "
+            f"the wall times are not), two variants at a time; seed 12345 of each scene; a variant that has "
+            f"not converged after {max_steps} steps is stopped (converged False). steps_ratio = current / "
+            f"variant (above 1: fewer steps); approach_steps: steps until the first wall reached 0.9 sigma0.\n\n")
+    cols = ["cell", "variant", "converged", "steps", "steps_ratio", "approach_steps", "porosity", "coordination",
+            "worst_wall_dev", "v_rms", "wall_s", "note"]
+    shown = table.copy()
+    for c in ("steps", "approach_steps"):
+        shown[c] = shown[c].astype("Int64")
+    shown = shown.astype(object).where(shown.notna(), "")
+    (OUT / "stage1.md").write_text(head + "\n".join(markdown_rows(shown, cols, digits=4)) + "\n")
 
 
 if __name__ == "__main__":
