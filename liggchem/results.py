@@ -99,21 +99,38 @@ class Results:
             g.attrs[key] = _attr(value)
 
     def append(self, group: str, table: pd.DataFrame | Mapping[str, np.ndarray]) -> None:
-        """Append rows to the 1-D column datasets of ``group`` (created on first use)."""
+        """Append rows to the 1-D column datasets of ``group`` (created on first use).
+
+        All or nothing: an exception in the middle (an interrupt: Ctrl-C and the schedulers'
+        signals raise in the main thread wherever it is, :mod:`liggchem.pipeline.signals`) puts
+        every column back as it was before re-raising, so the flush on the way out never
+        publishes a table whose columns differ in length or end in unwritten rows."""
         g = self.file.require_group(group)
         columns = table.columns if isinstance(table, pd.DataFrame) else list(table)
+        arrays = {}
         for name in columns:
             values = np.asarray(table[name])
-            if values.dtype == object:
-                values = values.astype("S")
-            if name not in g:
-                g.create_dataset(name, data=values, maxshape=(None,) + values.shape[1:],
-                                 chunks=True)
-            else:
-                ds = g[name]
-                n = ds.shape[0]
-                ds.resize(n + len(values), axis=0)
-                ds[n:] = values
+            arrays[name] = values.astype("S") if values.dtype == object else values
+        touched: list[tuple[str, int | None]] = []  # (column, its length before; None: created here)
+        try:
+            for name, values in arrays.items():
+                if name not in g:
+                    touched.append((name, None))
+                    g.create_dataset(name, data=values, maxshape=(None,) + values.shape[1:], chunks=True)
+                else:
+                    ds = g[name]
+                    n = ds.shape[0]
+                    touched.append((name, n))
+                    ds.resize(n + len(values), axis=0)
+                    ds[n:] = values
+        except BaseException:
+            for name, n in reversed(touched):
+                if n is None:
+                    if name in g:
+                        del g[name]
+                else:
+                    g[name].resize(n, axis=0)
+            raise
 
     def write_array(self, path: str, data: np.ndarray, attrs: Mapping[str, Any] | None = None) -> None:
         """Write (replace) one dataset."""

@@ -131,3 +131,31 @@ def test_an_unreadable_file_is_one_line(tmp_path):
     (tmp_path / "results.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 100)
     with pytest.raises(OutputError, match=r"^cannot read .*results.h5: [^\n]*$"):
         Results(tmp_path / "results.h5", mode="a")
+
+
+@pytest.mark.parametrize("cut_at", [1, 2, 3])
+def test_an_interrupt_in_the_middle_of_an_append_publishes_no_partial_row(tmp_path, monkeypatch, cut_at):
+    """Ctrl-C or a scheduler's SIGTERM raises in the main thread wherever it is; one arriving
+    between a column's resize and its write (or between two columns) used to leave rows of
+    zeros, or columns of different lengths, which the flush on the way out then published."""
+    path = tmp_path / "results.h5"
+    r = Results(path)
+    r.append("macro", {"step": np.arange(3), "q_Pa": np.ones(3), "note": np.array(["a", "b", "c"], dtype=object)})
+    calls = {"n": 0}
+    real_resize = h5py.Dataset.resize
+
+    def resize(self, size, axis=None):
+        real_resize(self, size, axis=axis)
+        calls["n"] += 1
+        if calls["n"] == cut_at:  # the interrupt lands after this column's resize, before its write
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(h5py.Dataset, "resize", resize)
+    with pytest.raises(KeyboardInterrupt):
+        r.append("macro", {"step": np.arange(3, 5), "q_Pa": np.full(2, 2.0),
+                           "note": np.array(["d", "e"], dtype=object)})
+    monkeypatch.setattr(h5py.Dataset, "resize", real_resize)
+    r.close()  # what the run's cleanup does after an interrupt
+    with h5py.File(path, "r") as f:
+        assert {name: f["macro"][name].shape for name in f["macro"]} == {"step": (3,), "q_Pa": (3,), "note": (3,)}
+        assert f["macro/step"][()].tolist() == [0, 1, 2]
