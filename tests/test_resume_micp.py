@@ -21,23 +21,21 @@ import pytest
 
 from conftest import needs_liggghts
 from test_checkpoint import assert_contiguous, cli_args, curve_deviation, kill_after_checkpoint
+from test_micp_servo import CELL as SERVO_CELL
 from liggchem import macro
 
 SHORT = 0.001
 """Axial strain after the checkpoint over which the curves are compared."""
-LOW = ["consolidation.stress=1e5", "shear.confining_stress=1e5", "consolidation.vel_max=0.05",
-       "consolidation.rest_ratio=1e-3"]
-# 80 grains, treated 3.5 d, bonds of 200 kPa: the first break comes near step 2800 (chunk 3-4), the
-# checkpoint of chunk 5 after it
-CELL = ["scene=micp_treated_dense", "cell.n_grains=80", "shear.axial_strain_end=0.01", "output.sample_every=100",
-        "output.plots=false", "consolidation.check_every=1000", *LOW, "micp.settle_steps=500",
-        "micp.tensile_strength=2e5", "micp.shear_strength=2e5", "output.checkpoint_every=5"]
+SCENE = "micp_treated_dense"
+# the small treated cell of test_micp_servo (80 grains, bonds of 200 kPa): the first break comes
+# near step 2800 (chunk 3-4), the checkpoint of chunk 5 after it
+CELL = [*SERVO_CELL, "output.checkpoint_every=5"]
 
 
 @needs_liggghts
 @pytest.mark.engine
 def test_treated_run_killed_after_the_servo_raise_resumes_to_the_uninterrupted_curve(tmp_path):
-    scene, overrides = CELL[0].split("=")[1], CELL[1:]
+    scene, overrides = SCENE, CELL
     with ThreadPoolExecutor(1) as pool:
         ref = pool.submit(subprocess.run, cli_args(tmp_path / "ref", overrides, scene), capture_output=True,
                           text=True, timeout=300)

@@ -133,7 +133,7 @@ def check_consolidation_servo(scene: "Scene", d: Derived) -> None:
     if g <= MAX_CONSOLIDATION_LOOP_GAIN:
         return
     c, defaults = scene.consolidation, type(scene.consolidation)()
-    fastest = MAX_CONSOLIDATION_LOOP_GAIN * c.stress * d.thickness ** 2 / (c.kp * d.kn * d.timestep)
+    fastest = c.vel_max * MAX_CONSOLIDATION_LOOP_GAIN / g  # g is proportional to vel_max
     field, value = (("consolidation.vel_max", c.vel_max) if c.vel_max != defaults.vel_max else
                     ("consolidation.kp", c.kp) if c.kp != defaults.kp else
                     ("consolidation.stress", c.stress) if c.stress != defaults.stress else
@@ -152,7 +152,8 @@ def check_consistency(scene: "Scene") -> Derived:
     cell.aspect, or cell.n_grains when the aspect is the default), a void ratio below
     MIN_VOID_RATIO, more than MAX_SHEAR_STEPS shear steps (named: shear.inertial_number, or
     shear.axial_strain_end, or the grain size when both are defaults), wall speeds at or above the
-    neighbour-list limit skin / (2 dt).
+    neighbour-list limit skin / (2 dt), a stage-1 servo loop gain above MAX_CONSOLIDATION_LOOP_GAIN
+    (:func:`check_consolidation_servo`).
     """
     d = derive(scene)
     cell, sh = scene.cell, scene.shear
