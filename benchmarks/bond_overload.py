@@ -90,6 +90,12 @@ VARIANTS = {
                         "micp.watch_guard=0.5", "micp.watch_guard_every=50"),
     "watch-g0.5-ge50-e5": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97",
                            "micp.watch_guard=0.5", "micp.watch_guard_every=50", "micp.watch_every=5"),
+    # the near and guard tests extrapolated over watch_lead check intervals (docs/bondwatch.md)
+    "watch-lead2": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97", "micp.watch_lead=2"),
+    "watch-lead2-g0.5": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97", "micp.watch_lead=2",
+                         "micp.watch_guard=0.5"),
+    "watch-lead2-g0.5-ge50": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97",
+                              "micp.watch_lead=2", "micp.watch_guard=0.5", "micp.watch_guard_every=50"),
     "watch-w0.1-n0.97-e5": ("micp.bond_watch=true", "micp.watch_from=0.1", "micp.watch_near=0.97",
                             "micp.watch_every=5"),
 }

@@ -224,6 +224,37 @@ def test_a_bond_pulled_past_its_strength_inside_a_chunk_ends_it_in_the_step_it_p
         eng.close()
 
 
+
+@needs_liggghts
+def test_a_lead_checks_a_fast_bond_before_it_reaches_its_near_or_guard_length(tmp_path):
+    """The same pull (stretch v dt n at step n), with the near and guard tests extrapolated over two
+    check intervals (lead_steps 2, every 50: 100 steps, 5e-7 m at 0.01 m/s) from the grains'
+    velocities in the engine: the guard (5e-6 m) now trips at the check at step 950 (4.75e-6 m + 5e-7)
+    instead of 1050, single steps begin at 1750 instead of 1850, and the bond still fails in the step
+    it passes 1e-5 m (2001)."""
+    K, capacity = 4e4, 0.8
+    deck = DECK.format(K=K, DT=DT) + "group puller id 2\nfix pull puller move linear 0.01 0 0\n"
+    eng = start(tmp_path, deck, data_file([[-0.5e-3, 0], [0.5e-3, 0]], [[0, 0], [0, 0]], [(1, 2)]))
+    try:
+        guarded = ([1], [2], [1e-3], [K], [capacity], 0.5)
+        guard = bw.BondWatch.of_bonds([], [], [], [], [], every=50, guarded=guarded, lead_steps=2, timestep=DT)
+        assert guard.guard_lead == pytest.approx(100 * DT)
+        out = bw.parse(eng.batch(bw.commands(guard, 5000)))
+        assert out.guarded == 1 and not out.hit and out.step == 950
+        watch = bw.BondWatch.of_bonds([1], [2], [1e-3], [K], [capacity], near=0.9, every=50, lead_steps=2,
+                                      timestep=DT)
+        lines = eng.batch(bw.commands(watch, 5000))
+        out = bw.parse(lines)
+        assert out.hit and out.step == 2001 == last_thermo(lines)[0]
+        # from the check at 1750 (9.25e-6 m ahead) one step at a time: 251 single steps to 2001
+        assert out.single_steps == 2001 - 1750
+    finally:
+        eng.close()
+    with pytest.raises(InputError, match="timestep"):
+        bw.BondWatch.of_bonds([1], [2], [1e-3], [K], [capacity], lead_steps=1)
+    with pytest.raises(InputError, match="lead_steps"):
+        bw.BondWatch.of_bonds([1], [2], [1e-3], [K], [capacity], lead_steps=-1, timestep=DT)
+
 def lattice(seed: int = 7, n: int = 4):
     rng = np.random.default_rng(seed)
     x = np.array([[i * 1e-3, j * 1e-3] for j in range(n) for i in range(n)])

@@ -237,6 +237,40 @@ class BondedSetup:
 
 
 @dataclass(frozen=True)
+class BondWatchRequest:
+    """The bonds whose tension the engine checks during the next shear chunk (:meth:`Chemistry.bond_watch`;
+    the MICP model's ``micp.bond_watch``, docs/bondwatch.md).
+
+    bond : the model's bond index of each watched bond (told back through :meth:`Chemistry.watch_hit`).
+    id1, id2 : atom ids (1-based) of its ends.
+    r0, k_harmonic, capacity : rest length (m), harmonic K in force (N/m, tension 2 K (r - r0)) and
+        tensile capacity sigma_t A_b (N) with the radius in force: it fails at r0 + capacity / (2 K).
+    near, every : the fraction of the failure stretch from which a bond is checked every step, and the
+        steps between checks before (micp.watch_near, micp.watch_every).
+    dims : 2 (monolayer, z = 0) or 3.
+    guarded : ``micp.watch_guard`` > 0: (id1, id2, r0, k_harmonic, capacity, fraction) of every other
+        intact bond; the chunk also ends when one's tension passes ``fraction`` of its capacity, checked
+        every ``guard_every`` steps (``micp.watch_guard_every``; 0: with every check of the watched bonds).
+    lead_steps, timestep : ``micp.watch_lead`` and the engine's time step (s): the near and guard tests
+        extrapolate each bond's length over lead_steps times the steps to their next evaluation.
+    """
+
+    bond: np.ndarray
+    id1: np.ndarray
+    id2: np.ndarray
+    r0: np.ndarray
+    k_harmonic: np.ndarray
+    capacity: np.ndarray
+    near: float
+    every: int
+    dims: int
+    guarded: tuple | None = None
+    guard_every: int = 0
+    lead_steps: float = 0.0
+    timestep: float = 0.0
+
+
+@dataclass(frozen=True)
 class Column:
     """A column of the model's own in the macro table (``macro.csv``, ``/macro``, ``Run.macro``): its
     ``name``, ``unit`` (``"1"``: dimensionless), a one-line ``description`` and ``plot``, the stem of
@@ -310,6 +344,20 @@ class Chemistry:
     def attrs(self) -> dict[str, Any]:
         """Metadata recorded in the root of results.h5 (model, clock factor, ...)."""
         return {"chemistry_model": self.name, "time_acceleration": self.acceleration}
+
+    # -- bonds checked inside the engine (optional; the MICP model's micp.bond_watch) --------------
+
+    def bond_watch(self) -> BondWatchRequest | None:
+        """The bonds whose tension the engine checks during the next shear chunk, or None (the
+        chunk runs to its planned end). With a request the chunk ends in the step a watched bond
+        passes its critical length (or a guarded one its guard length); the model is then told which
+        (:meth:`watch_hit`) and :meth:`after_chunk` runs at that step, where it breaks them."""
+        return None
+
+    def watch_hit(self, bonds: np.ndarray) -> None:
+        """The engine's watch ended the chunk because ``bonds`` (the request's ``bond`` indices)
+        passed their critical length. Called only for a model whose :meth:`bond_watch` asked."""
+        raise NotImplementedError(f"chemistry model '{self.name}' asked for a bond watch but has no watch_hit")
 
     def treatment(self, state: ConsolidatedState, record: Record) -> BondedSetup:
         """The bonded session's plan (models with ``"treat"`` in :attr:`stages`)."""

@@ -51,6 +51,7 @@ Everything here is text in and text out (no process): :func:`commands` gives the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import jinja2
@@ -98,6 +99,11 @@ class BondWatch:
     guard_id1, guard_id2, r_guard : guarded bonds' ends and guard lengths (m); empty by default.
     guard_every : steps between two evaluations of the guards (0: at every ``near`` check, i.e.
         every ``every`` steps); a larger value makes many guards cheap.
+    lead, guard_lead : seconds (>= 0) of linear extrapolation for the near (guard) test: a bond also
+        counts as near (past its guard) when its ends, moved on at their velocities for that long, are
+        further apart than its near (guard) length. 0: the length now only. A bond whose stretch rises
+        fast is then checked every step *before* it passes its near length, instead of up to ``every``
+        steps after (a fracture loads a bond by several % of its strength per step).
     """
 
     id1: np.ndarray
@@ -112,6 +118,8 @@ class BondWatch:
     guard_id2: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     r_guard: np.ndarray = field(default_factory=lambda: np.zeros(0))
     guard_every: int = 0
+    lead: float = 0.0
+    guard_lead: float = 0.0
 
     def __post_init__(self):
         n = np.asarray(self.id1).size
@@ -130,6 +138,9 @@ class BondWatch:
             raise InputError("guard_every", self.guard_every, "an integer >= 0 (0: at every near check)")
         if self.dims not in (2, 3):
             raise InputError("dims", self.dims, "2 or 3")
+        for name in ("lead", "guard_lead"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise InputError(name, getattr(self, name), "a time >= 0 s (0: no extrapolation)")
         if n and not np.all(np.asarray(self.r_near) <= np.asarray(self.r_crit)):
             raise InputError("r_near", float(np.max(np.asarray(self.r_near) - np.asarray(self.r_crit))),
                              "at most r_crit for every bond")
@@ -140,11 +151,19 @@ class BondWatch:
 
     @classmethod
     def of_bonds(cls, id1, id2, r0, k_harmonic, capacity, near: float = 0.9, every: int = 10, dims: int = 2,
-                 bond=None, guarded=None, fine_every: int = 1, guard_every: int = 0) -> "BondWatch":
+                 bond=None, guarded=None, fine_every: int = 1, guard_every: int = 0, lead_steps: float = 0.0,
+                 timestep: float = 0.0) -> "BondWatch":
         """Watch harmonic bonds of rest length ``r0``, coefficient ``K`` and tensile capacity (N).
 
         ``guarded``: optional ``(id1, id2, r0, k_harmonic, capacity, fraction)`` of bonds that are
-        only guarded: the loop leaves when one's tension passes ``fraction`` of its capacity."""
+        only guarded: the loop leaves when one's tension passes ``fraction`` of its capacity.
+        ``lead_steps`` > 0 (with the engine's ``timestep``, s): the near and guard tests extrapolate
+        the bonds' lengths over ``lead_steps`` times the steps to their next evaluation (``every``,
+        and ``max(guard_every, every)`` for the guards)."""
+        if not (math.isfinite(lead_steps) and lead_steps >= 0):
+            raise InputError("lead_steps", lead_steps, "a number >= 0 of check intervals (0: no extrapolation)")
+        if lead_steps > 0 and not (math.isfinite(timestep) and timestep > 0):
+            raise InputError("timestep", timestep, "the engine's time step in s (> 0) when lead_steps > 0")
         if not (0.0 <= near <= 1.0):
             raise InputError("near", near, "a fraction in [0, 1] of the stretch at failure")
         r0 = np.asarray(r0, dtype=float)
@@ -160,7 +179,8 @@ class BondWatch:
             g1, g2 = np.asarray(g1, dtype=np.int64), np.asarray(g2, dtype=np.int64)
         return cls(np.asarray(id1, dtype=np.int64), np.asarray(id2, dtype=np.int64), crit, r0 + near * (crit - r0),
                    int(every), dims, None if bond is None else np.asarray(bond, dtype=np.int64), int(fine_every),
-                   g1, g2, rg, int(guard_every))
+                   g1, g2, rg, int(guard_every), float(lead_steps * every * timestep),
+                   float(lead_steps * max(int(guard_every), int(every)) * timestep))
 
     def squared_lengths(self, positions_by_id) -> np.ndarray:
         """d_b^2 of every watched bond from ``positions_by_id`` (row k: atom id k + 1), as the loop
@@ -181,19 +201,22 @@ def select(load_ratio, intact, watch_from: float) -> np.ndarray:
     return np.flatnonzero(np.asarray(intact, dtype=bool) & (ratio >= watch_from))
 
 
-def _term(i: int, j: int, r2: float, dims: int) -> str:
+def _term(i: int, j: int, r2: float, dims: int, lead: float = 0.0) -> str:
     d = "+".join(f"({c}[{j}]-{c}[{i}])^2" for c in "xyz"[:dims])
-    return f"({d}>{r2:.17g})"
+    if not lead:
+        return f"({d}>{r2:.17g})"
+    ahead = "+".join(f"({c}[{j}]-{c}[{i}]+{lead:.17g}*(v{c}[{j}]-v{c}[{i}]))^2" for c in "xyz"[:dims])
+    return f"(({d}>{r2:.17g})+({ahead}>{r2:.17g})>0)"
 
 
-def count_expression(watch: BondWatch, lengths, guarded: bool = False) -> str:
+def count_expression(watch: BondWatch, lengths, guarded: bool = False, lead: float = 0.0) -> str:
     """The equal-style formula counting the watched (or the guarded) bonds longer than ``lengths``
-    (m, one per bond)."""
+    (m, one per bond) now, or (``lead`` > 0 s) after ``lead`` at their ends' present velocities."""
     id1, id2 = (watch.guard_id1, watch.guard_id2) if guarded else (watch.id1, watch.id2)
     if not np.asarray(id1).size:
         return "0"
     ids = zip(np.asarray(id1).tolist(), np.asarray(id2).tolist(), np.asarray(lengths).tolist())
-    return "+".join(_term(i, j, r * r, watch.dims) for i, j, r in ids)
+    return "+".join(_term(i, j, r * r, watch.dims, lead) for i, j, r in ids)
 
 
 def loop_text() -> str:
@@ -209,9 +232,11 @@ def commands(watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE) -> lis
     Send them in one batch after at least one full ``run`` (the segments are ``pre no``); the
     loop prints :data:`MARK` when it leaves (read it with :func:`parse`).
     """
-    return [f'variable        {PREFIX}near equal "{count_expression(watch, watch.r_near)}"',
+    near = count_expression(watch, watch.r_near, lead=watch.lead)
+    guard = count_expression(watch, watch.r_guard, guarded=True, lead=watch.guard_lead)
+    return [f'variable        {PREFIX}near equal "{near}"',
             f'variable        {PREFIX}hit equal "{count_expression(watch, watch.r_crit)}"',
-            f'variable        {PREFIX}guard equal "{count_expression(watch, watch.r_guard, guarded=True)}"',
+            f'variable        {PREFIX}guard equal "{guard}"',
             f"variable        {PREFIX}end equal {int(end_step)}",
             f"variable        {PREFIX}every equal {int(watch.every)}",
             f"variable        {PREFIX}fevery equal {int(watch.fine_every)}",

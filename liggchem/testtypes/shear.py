@@ -369,18 +369,17 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
 
 
 def engine_watch(chem) -> BondWatch | None:
-    """The bonds a model asks the engine to watch during the next chunk (its ``bond_watch()``, e.g.
-    :meth:`liggchem.chemistry.micp.model.CementChemistry.bond_watch`), or None."""
+    """The bonds a model asks the engine to watch during the next chunk
+    (:meth:`liggchem.chemistry.contract.Chemistry.bond_watch`), or None."""
     from liggchem.liggghts import bondwatch  # jinja2
 
-    ask = getattr(chem, "bond_watch", None)
-    request = ask() if callable(ask) else None
+    request = chem.bond_watch()
     if request is None:
         return None
     return bondwatch.BondWatch.of_bonds(request.id1, request.id2, request.r0, request.k_harmonic, request.capacity,
                                         near=request.near, every=request.every, dims=request.dims, bond=request.bond,
-                                        guarded=getattr(request, "guarded", None),
-                                        guard_every=getattr(request, "guard_every", 0))
+                                        guarded=request.guarded, guard_every=request.guard_every,
+                                        lead_steps=request.lead_steps, timestep=request.timestep)
 
 
 def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[int, intentmod.Commands]],

@@ -170,9 +170,9 @@ from typing import Any
 
 import numpy as np
 
-from liggchem.chemistry.contract import (BondedSetup, Chemistry, ChunkData, Column, ChunkUpdate, ConsolidatedState,
-                                         DataRequest, DeleteBonds, Record, SetBondCoefficients, SetContactMatrices,
-                                         SetGrainTypes, SetLateralServo, ShearContext)
+from liggchem.chemistry.contract import (BondedSetup, BondWatchRequest, Chemistry, ChunkData, Column, ChunkUpdate,
+                                         ConsolidatedState, DataRequest, DeleteBonds, Record, SetBondCoefficients,
+                                         SetContactMatrices, SetGrainTypes, SetLateralServo, ShearContext)
 from liggchem.chemistry.micp import bonds as bondmod
 from liggchem.chemistry.micp import kinetics as kin
 from liggchem.chemistry.micp.schema import THREE_D_FIELDS
@@ -201,35 +201,6 @@ read 0.99999x it, and left intact would end the next watched chunk at once."""
 SERVO_REFERENCE_WIDTH = 33.0
 """Cell width (in slab thicknesses, ~mean diameters) at which micp.servo_integral_factor was measured
 (the paper cell); narrower cells get a proportionally smaller factor (:meth:`CementChemistry.servo`)."""
-
-
-@dataclass(frozen=True)
-class BondWatchRequest:
-    """The bonds whose tension the engine checks during the next chunk (``micp.bond_watch``).
-
-    bond : the model's bond index of each watched bond (bond type bond + 1).
-    id1, id2 : atom ids (1-based) of its ends.
-    r0, k_harmonic, capacity : rest length (m), harmonic K in force (N/m, tension 2 K (r - r0)) and
-        tensile capacity sigma_t A_b (N) with the radius in force: it fails at r0 + capacity / (2 K).
-    near, every : the fraction of the failure stretch from which a bond is checked every step, and the
-        steps between checks before (micp.watch_near, micp.watch_every).
-    dims : 2 (monolayer, z = 0) or 3.
-    guarded : ``micp.watch_guard`` > 0: (id1, id2, r0, k_harmonic, capacity, fraction) of every other
-        intact bond; the chunk also ends when one's tension passes ``fraction`` of its capacity, checked
-        every ``guard_every`` steps (``micp.watch_guard_every``; 0: with every check of the watched bonds).
-    """
-
-    bond: np.ndarray
-    id1: np.ndarray
-    id2: np.ndarray
-    r0: np.ndarray
-    k_harmonic: np.ndarray
-    capacity: np.ndarray
-    near: float
-    every: int
-    dims: int
-    guarded: tuple | None = None
-    guard_every: int = 0
 
 
 class NoBondsWarning(UserWarning):
@@ -516,7 +487,7 @@ class CementChemistry(Chemistry):
                 "check_min_steps": p.check_min_steps, "first_check_steps": p.first_check_steps, "preset": p.preset,
                 "bond_watch": p.bond_watch, "watch_from": p.watch_from, "watch_every": p.watch_every,
                 "watch_near": p.watch_near, "watch_neighbours": p.watch_neighbours, "watch_guard": p.watch_guard,
-                "watch_guard_every": p.watch_guard_every,
+                "watch_guard_every": p.watch_guard_every, "watch_lead": p.watch_lead,
                 "harmonic_K": "k_n / 2 (E = K (r - r0)^2)",
                 "breakage_data": "bond/local force (+ pair/gran/local force_tangential) at chunk ends"}
 
@@ -649,7 +620,8 @@ class CementChemistry(Chemistry):
         return BondWatchRequest(bond=idx, id1=self.pairs.i[idx] + 1, id2=self.pairs.j[idx] + 1, r0=self.pairs.r0[idx],
                                 k_harmonic=self.harmonic()[idx], capacity=capacity[idx], near=float(self.p.watch_near),
                                 every=int(self.p.watch_every), dims=3 if self.three_d else 2, guarded=guarded,
-                                guard_every=int(self.p.watch_guard_every))
+                                guard_every=int(self.p.watch_guard_every), lead_steps=float(self.p.watch_lead),
+                                timestep=float(self.timestep))
 
     def watch_hit(self, bonds: np.ndarray) -> None:
         """The engine's watch ended the chunk because ``bonds`` (model indices) passed their strength:

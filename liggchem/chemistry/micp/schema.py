@@ -105,6 +105,11 @@ class Micp(Section):
                                "fraction of its strength (0: no guards)")
     watch_guard_every: int = Field(0, ge=0, description="with watch_guard: steps between two checks of the guards "
                                    "(0: with every check of the watched bonds, every watch_every steps)")
+    watch_lead: float = Field(0.0, ge=0, le=10, description="with bond_watch: a watched bond also counts as "
+                              "near (a guarded one as past its guard) when its length, extrapolated at its ends' "
+                              "present velocities over watch_lead times the steps to the next check, is past it "
+                              "(0: its length now only; a fracture loads a bond by several % of its strength per "
+                              "step, faster than watch_near alone can see at watch_every)")
     first_check_steps: int = Field(100, ge=0, description="the first breakage check after this many shear steps "
                                    "(0: after the first chunk shear.chunk_steps plans); weak bonds reach their "
                                    "strength within the first 1000 steps (preset)")
