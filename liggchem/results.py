@@ -84,6 +84,7 @@ class Results:
         self.path = Path(path)
         self.flush_s: list[float] = []
         self._failed: OutputError | None = None
+        self._columns: dict[str, dict[str, h5py.Dataset]] = {}  # appendable datasets by group, as opened
         self._lock = _lock_directory(self.path)
         part = self._part()
         try:
@@ -139,36 +140,51 @@ class Results:
         signals raise in the main thread wherever it is, :mod:`liggchem.pipeline.signals`) puts
         every column back as it was before re-raising, so the flush on the way out never
         publishes a table whose columns differ in length or end in unwritten rows."""
-        g = self.file.require_group(group)
         columns = table.columns if isinstance(table, pd.DataFrame) else list(table)
         arrays = {}
         for name in columns:
             values = np.asarray(table[name])
             arrays[name] = values.astype("S") if values.dtype == object else values
+        known = self._columns.setdefault(group, {})
+        g = None
         touched: list[tuple[str, int | None]] = []  # (column, its length before; None: created here)
         try:
             for name, values in arrays.items():
-                if name not in g:
-                    touched.append((name, None))
-                    g.create_dataset(name, data=values, maxshape=(None,) + values.shape[1:], chunks=True)
-                else:
-                    ds = g[name]
-                    n = ds.shape[0]
-                    touched.append((name, n))
-                    ds.resize(n + len(values), axis=0)
-                    ds[n:] = values
+                ds = known.get(name)
+                if ds is None:
+                    g = self.file.require_group(group) if g is None else g
+                    if name not in g:
+                        touched.append((name, None))
+                        known[name] = g.create_dataset(name, data=values, maxshape=(None,) + values.shape[1:],
+                                                       chunks=True)
+                        continue
+                    ds = known[name] = g[name]
+                n = ds.shape[0]
+                touched.append((name, n))
+                _extend(ds, n, values)
         except BaseException:
+            g = self.file.require_group(group)
             for name, n in reversed(touched):
                 if n is None:
+                    known.pop(name, None)
                     if name in g:
                         del g[name]
                 else:
                     g[name].resize(n, axis=0)
             raise
 
+    def _forget(self, path: str) -> None:
+        """Drop the cached handles of ``path`` and of everything below it (it is being deleted)."""
+        path = path.strip("/")
+        for group, known in self._columns.items():
+            for name in [n for n in known if f"{group.strip('/')}/{n}".strip("/") == path
+                         or f"{group.strip('/')}/{n}".strip("/").startswith(path + "/")]:
+                del known[name]
+
     def write_array(self, path: str, data: np.ndarray, attrs: Mapping[str, Any] | None = None) -> None:
         """Write (replace) one dataset."""
         if path in self.file:
+            self._forget(path)
             del self.file[path]
         ds = self.file.create_dataset(path, data=np.asarray(data))
         for key, value in (attrs or {}).items():
@@ -242,6 +258,7 @@ class Results:
                 raise OutputError(f"{self.path} /{name} holds {n} rows, fewer than the checkpoint's "
                                   f"{lengths[name]}: the file does not belong to this checkpoint")
         dropped: dict[str, int] = {}
+        self._columns.clear()
         for name, n in now.items():
             if name not in lengths:
                 del self.file[name]
@@ -258,6 +275,23 @@ class Results:
                 os.close(fd)
             except OSError:
                 pass
+
+
+def _extend(ds: h5py.Dataset, n: int, values: np.ndarray) -> None:
+    """Append ``values`` after row ``n`` of the resizable dataset ``ds``, as ``ds[n:] = values`` after a
+    resize does, through one hyperslab write (h5py's slicing costs ~0.4 ms a call, a chunk appends
+    dozens of columns)."""
+    k = len(values)
+    ds.resize(n + k, axis=0)
+    if not k:
+        return
+    values = np.ascontiguousarray(values, dtype=ds.dtype)
+    if values.shape[1:] != ds.shape[1:]:  # what h5py would broadcast or refuse: let it
+        ds[n:] = values
+        return
+    space = ds.id.get_space()
+    space.select_hyperslab((n,) + (0,) * (ds.ndim - 1), (k,) + ds.shape[1:])
+    ds.id.write(h5py.h5s.create_simple(values.shape), space, values)
 
 
 def table_lengths(file: h5py.File) -> dict[str, int]:

@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import jinja2
 import numpy as np
@@ -149,6 +150,16 @@ class BondWatch:
     def n(self) -> int:
         return int(np.asarray(self.id1).size)
 
+    @cached_property
+    def definitions(self) -> tuple[str, ...]:
+        """The ``near``, ``hit`` and ``guard`` variables (built once: a chunk sends them to every loop
+        it runs, and thousands of bonds make long formulas)."""
+        near = count_expression(self, self.r_near, lead=self.lead)
+        guard = count_expression(self, self.r_guard, guarded=True, lead=self.guard_lead)
+        return (f'variable        {PREFIX}near equal "{near}"',
+                f'variable        {PREFIX}hit equal "{count_expression(self, self.r_crit)}"',
+                f'variable        {PREFIX}guard equal "{guard}"')
+
     @classmethod
     def of_bonds(cls, id1, id2, r0, k_harmonic, capacity, near: float = 0.9, every: int = 10, dims: int = 2,
                  bond=None, guarded=None, fine_every: int = 1, guard_every: int = 0, lead_steps: float = 0.0,
@@ -226,17 +237,15 @@ def loop_text() -> str:
     return env.get_template(TEMPLATE).render(p=PREFIX, marker=MARK)
 
 
-def commands(watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE) -> list[str]:
+def commands(watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE, define: bool = True) -> list[str]:
     """Lines that run the engine from its current step to ``end_step`` in watched segments.
 
     Send them in one batch after at least one full ``run`` (the segments are ``pre no``); the
-    loop prints :data:`MARK` when it leaves (read it with :func:`parse`).
+    loop prints :data:`MARK` when it leaves (read it with :func:`parse`). ``define=False`` leaves
+    out the bonds' variables: the engine keeps those the last loop was sent (the same ``watch``
+    again, e.g. the next segment of a chunk).
     """
-    near = count_expression(watch, watch.r_near, lead=watch.lead)
-    guard = count_expression(watch, watch.r_guard, guarded=True, lead=watch.guard_lead)
-    return [f'variable        {PREFIX}near equal "{near}"',
-            f'variable        {PREFIX}hit equal "{count_expression(watch, watch.r_crit)}"',
-            f'variable        {PREFIX}guard equal "{guard}"',
+    return [*(watch.definitions if define else ()),
             f"variable        {PREFIX}end equal {int(end_step)}",
             f"variable        {PREFIX}every equal {int(watch.every)}",
             f"variable        {PREFIX}fevery equal {int(watch.fine_every)}",

@@ -396,7 +396,7 @@ def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[in
     loop = s.run_dir / bondwatch.LOOP_FILE
     if not loop.exists():  # written once per run directory; the loop keeps no state of its own
         loop.write_text(bondwatch.loop_text())
-    done = 0
+    done, sent = 0, False
     plan = [(o, c) for o, c in sorted(events, key=lambda e: e[0]) if 0 < o < steps] + [(steps, None)]
     for offset, out in plan:
         if offset <= done:
@@ -405,7 +405,10 @@ def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[in
             engine.run(1, setup=True, chunk=label)
             done, setup = done + 1, False
         if offset > done:
-            exit = bondwatch.parse(engine.batch(bondwatch.commands(watch, start + offset), chunk=label))
+            # the bonds' formulas once per chunk: the engine keeps them for the chunk's later segments
+            exit = bondwatch.parse(engine.batch(bondwatch.commands(watch, start + offset, define=not sent),
+                                                chunk=label))
+            sent = True
             if exit is None:
                 raise RuntimeError(f"{label}: the bond watch printed no {bondwatch.MARK} line")
             if exit.hit:

@@ -1,0 +1,93 @@
+"""Results.append writes what h5py's own slicing writes (its fast path is a hyperslab write on
+cached dataset handles): the same columns, dtypes and values, through replacements and truncation."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+
+from liggchem.results import Results
+
+
+def batches(rng):
+    for k in (3, 0, 1, 5):
+        yield {"x": rng.normal(size=k), "n": rng.integers(0, 9, size=k), "flag": rng.random(k) > 0.5,
+               "name": np.array([("ab" * int(i))[: int(i) + 1] for i in rng.integers(0, 4, size=k)], dtype=object),
+               "vec": rng.normal(size=(k, 3))}
+
+
+def reference(path, appends):
+    """What h5py's own resize and slice assignment make of the same appends."""
+    with h5py.File(path, "w") as f:
+        for group, table in appends:
+            g = f.require_group(group)
+            for name, values in table.items():
+                values = np.asarray(values)
+                values = values.astype("S") if values.dtype == object else values
+                if name not in g:
+                    g.create_dataset(name, data=values, maxshape=(None,) + values.shape[1:], chunks=True)
+                else:
+                    n = g[name].shape[0]
+                    g[name].resize(n + len(values), axis=0)
+                    g[name][n:] = values
+
+
+def contents(path):
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda name, obj: out.__setitem__(name, (obj.dtype, obj[()])) if isinstance(obj, h5py.Dataset)
+                     else None)
+    return out
+
+
+def test_appends_match_h5py_slicing_through_replacement_and_truncation(tmp_path):
+    rng = np.random.default_rng(3)
+    appends = [(g, b) for b in batches(rng) for g in ("t", "chemistry/d")]
+    (tmp_path / "a").mkdir()
+    res = Results(tmp_path / "a" / "results.h5")
+    for group, table in appends[:4]:
+        # 1-D tables also as a DataFrame (the pipeline's macro rows)
+        res.append(group, pd.DataFrame({k: v for k, v in table.items() if np.ndim(v) == 1}) if group == "t" else table)
+        if group == "t":
+            res.append(group, {"vec": table["vec"]})
+    lengths = res.table_lengths()
+    for group, table in appends[4:]:
+        res.append(group, table)
+    res.truncate(lengths)  # back to the first four appends, then on again
+    res.write_array("chemistry/other", np.arange(4.0))  # a replacement elsewhere in the file
+    res.write_array("chemistry/other", np.arange(5.0))
+    for group, table in appends[4:]:
+        res.append(group, table)
+    res.close()
+    reference(tmp_path / "ref.h5", [*appends[:4], *appends[4:]])
+    got, want = contents(tmp_path / "a" / "results.h5"), contents(tmp_path / "ref.h5")
+    got.pop("chemistry/other")
+    assert got.keys() == want.keys()
+    for name, (dtype, values) in want.items():
+        assert got[name][0] == dtype, name
+        np.testing.assert_array_equal(got[name][1], values, err_msg=name)
+    assert got["t/vec"][1].shape == (9, 3)
+
+
+def test_an_append_that_fails_midway_leaves_every_column_as_it_was(tmp_path):
+    res = Results(tmp_path / "results.h5")
+    res.append("t", {"a": np.arange(3.0), "b": np.arange(3)})
+    with pytest.raises(Exception):
+        res.append("t", {"a": np.arange(2.0), "b": np.array([[1, 2], [3, 4]])})  # b: a row shape it cannot take
+    res.append("t", {"a": np.array([9.0]), "b": np.array([9])})
+    res.close()
+    with h5py.File(tmp_path / "results.h5", "r") as f:
+        assert f["t/a"][()].tolist() == [0.0, 1.0, 2.0, 9.0] and f["t/b"][()].tolist() == [0, 1, 2, 9]
+
+
+def test_a_column_replaced_by_write_array_is_not_appended_to_through_its_old_handle(tmp_path):
+    """The replaced column is a fixed-size dataset now: appending to it fails as h5py fails, instead of
+    writing into the unlinked old dataset (which would vanish from the file without a word)."""
+    res = Results(tmp_path / "results.h5")
+    res.append("t", {"x": np.arange(3.0)})
+    res.write_array("t/x", np.arange(2.0))
+    with pytest.raises(TypeError, match="chunked"):
+        res.append("t", {"x": np.arange(1.0)})
+    res.close()
