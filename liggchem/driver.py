@@ -448,12 +448,14 @@ def _resume(run_dir, lock, progress, chemistry, np_ranks, seed_servo, engine_hoo
     _restore_stage1(s)
     with _guard(s):
         s.engine.start()
+        s.ctx.watch = test.stage.bond_watch
         _preload_plots(scene)
         if engine_hook is not None:
             engine_hook(s.engine)
         progress.say(f"{scene.name}: resuming the {test.stage.name} from checkpoint {manifest.index} at step "
                      f"{manifest.step} ({plan.say(dropped)})", force=True, kind="stage", stage="resume")
         s.engine.batch(ops.include(RESUME_DECK), chunk="resume set-up")
+        s.ctx.ranks = s.engine.ranks or 1  # read_restart prints the processor grid
         test.stage.resume(s, plan)
 
     with _after_finish(s.run_dir):

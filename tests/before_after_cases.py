@@ -12,8 +12,9 @@ on round-off and to stay short enough that round-off cannot grow:
 - the shear is short (0.5-1 % of axial strain), and a creep stage has a few chemical steps with
   relaxations of bounded length;
 - no chunk length is computed from a measured quantity: adaptive coupling runs with a tolerance so
-  small that every chunk is at ``shear.min_chunk_steps``, and MICP's predicted-failure checks are
-  off (``micp.check_lookahead = 0``), so a last-digit change cannot move a chunk end by a step (the
+  small that every chunk is at ``shear.min_chunk_steps``, and MICP's predicted-failure checks and
+  its bond watch are off (``micp.check_lookahead = 0``, ``micp.bond_watch = false``: a chunk the watch
+  ends is where a bond passes a length), so a last-digit change cannot move a chunk end by a step (the
   planners themselves are tested as functions: tests/test_coupling.py, tests/test_bond_overload.py);
 - the specimen is the same bit for bit on every machine (``cell.generator = "rearrange"``).
 
@@ -36,7 +37,7 @@ SHEAR_2D = ["shear.axial_strain_end=0.01", "shear.chunk_steps=500"]
 SHEAR_3D = ["shear.axial_strain_end=0.005", "shear.chunk_steps=400"]
 LOW_STRESS = ["consolidation.stress=1e5", "shear.confining_stress=1e5", "consolidation.vel_max=0.05"]
 WEAK_BONDS = ["micp.settle_steps=500", "micp.chemical_duration=1e5", "micp.tensile_strength=5e4",
-              "micp.shear_strength=5e4", "micp.check_lookahead=0"]
+              "micp.shear_strength=5e4", "micp.check_lookahead=0", "micp.bond_watch=false"]
 """Bonds weak enough that some break in the short shear (the release ramp and the servo raise with them)."""
 CLAMPED = ['shear.coupling="adaptive"', "shear.adaptive_tolerance=1e-6", "shear.max_chunk_steps=2000"]
 """Adaptive coupling whose every chunk is clamped at shear.min_chunk_steps (its code path, no measured length)."""

@@ -20,7 +20,9 @@ from liggchem.errors import SceneError
 from test_micp_servo import CELL
 
 MICP = ['chemistry.model="micp"', 'micp.preset="paper"', "micp.chemical_duration=0", "micp.shear_stiffness=false",
-        "micp.tensile_strength=1e5"]
+        "micp.tensile_strength=1e5", "micp.bond_watch=false"]
+"""The lookahead's own arithmetic: without the bond watch (on by default), which takes the watched bonds'
+tension off the lookahead (tests/test_micp_watch.py)."""
 
 
 def _chain(*extra, n=4, d=1e-3):
@@ -29,11 +31,12 @@ def _chain(*extra, n=4, d=1e-3):
     return m
 
 
-def _chunk(m, step, sigma, chunk_time=1e-4):
-    """After-chunk update of a chain whose bonds carry the tensile stresses ``sigma`` (Pa)."""
+def _chunk(m, step, sigma, chunk_time=1e-4, ranks=1, watch=True):
+    """After-chunk update of a chain whose bonds carry the tensile stresses ``sigma`` (Pa), in a stage
+    that runs the bond watch (``watch``, the shear's) on ``ranks`` MPI ranks."""
     area = 2 * m.radius * m.thickness
     bonds = pd.DataFrame({"bond_type": m.bond_types, "force_N": np.asarray(sigma, dtype=float) * area})
-    ctx = ShearContext(m.scene, m.derived, 0, 0.06, 0.03, m.diameters)
+    ctx = ShearContext(m.scene, m.derived, 0, 0.06, 0.03, m.diameters, ranks=ranks, watch=watch)
     return m.after_chunk(ctx, ChunkData(step, bonds=bonds), chunk_time)
 
 

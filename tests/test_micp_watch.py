@@ -35,8 +35,8 @@ def _chain(*extra, n=4, d=1e-3):
 
 
 def test_watched_bonds_are_those_near_failure_and_fail_at_the_length_where_the_model_breaks_them():
-    m = _chain("micp.bond_watch=true", "micp.watch_from=0.5")
-    assert m.bond_watch() is None  # settled: nothing near failure
+    m = _chain("micp.bond_watch=true", "micp.watch_from=0.5", "micp.watch_guard=0")
+    assert m.bond_watch() is None  # settled: nothing near failure (and no guards)
     _chunk(m, 1000, [6e4, 2e4, 9e4])
     req = m.bond_watch()
     assert req.bond.tolist() == [0, 2] and req.dims == 2
@@ -61,7 +61,12 @@ def test_with_guards_every_other_intact_bond_is_guarded_at_its_fraction_of_stren
     fn = np.zeros(m.n_bonds)
     fn[1] = 2 * k[0] * (watch.r_guard[0] - r0[0])  # a guarded bond at its guard length: half its strength
     assert np.isclose(m.load_ratios(fn, np.zeros(m.n_bonds))[1], 0.5, rtol=1e-12)
-    assert _chain("micp.bond_watch=true").bond_watch() is None  # no guards (the default), nothing watched
+    assert _chain("micp.bond_watch=true", "micp.watch_guard=0").bond_watch() is None  # no guards, nothing watched
+    m = _chain("micp.bond_watch=true")
+    _chunk(m, 1000, [0.0, 0.0, 0.0])
+    settled = m.bond_watch()  # the defaults: nothing watched yet, every bond guarded at half its strength
+    assert settled.bond.size == 0 and settled.guarded[0].tolist() == [1, 2, 3] and settled.guarded[5] == 0.5
+    assert (settled.lead_steps, settled.guard_every) == (2.0, 50)
 
 
 def test_watched_bonds_tension_does_not_shorten_the_next_chunk_but_the_others_does():
@@ -76,6 +81,31 @@ def test_watched_bonds_tension_does_not_shorten_the_next_chunk_but_the_others_do
     _chunk(high, 1000, [5e4, 2e4, 0.0])
     # bond 1 (0.8) is not watched: 0.2 -> 0.8 in 100 steps, 1 after 33 more, half of it
     assert _chunk(high, 1100, [9e4, 8e4, 0.0]).max_next_steps == 16
+
+
+@pytest.mark.parametrize("setting, ranks, stage_watches, watched", [
+    ("auto", 1, True, True),     # the shear stage on one rank
+    ("auto", 2, True, False),    # several ranks: every length the loop reads is an MPI reduction
+    ("auto", 1, False, False),   # a stage without the watch (cyclic, probe, creep)
+    ("true", 2, True, True),     # asked for: watched on any number of ranks
+    ("false", 1, True, False),
+])
+def test_auto_watches_on_one_rank_in_a_stage_that_runs_the_watch(setting, ranks, stage_watches, watched):
+    """Unwatched, the lookahead paces every bond's tension: the hand-computed 12 steps of the plain case."""
+    m = _chain(f"micp.bond_watch={setting}" if setting != "auto" else "micp.bond_watch='auto'",
+               "micp.watch_from=0.5", "micp.watch_guard=0")
+    _chunk(m, 1000, [5e4, 2e4, 0.0], ranks=ranks, watch=stage_watches)
+    update = _chunk(m, 1100, [9e4, 8e4, 0.0], ranks=ranks, watch=stage_watches)
+    assert m.watching is watched
+    assert update.max_next_steps == (None if watched else 12)
+    assert (m.bond_watch() is not None) is watched
+
+
+def test_asking_for_the_watch_in_a_stage_without_it_is_refused_naming_the_field():
+    with pytest.raises(SceneError) as info:
+        sc.load("micp_treated_dense", ["cell.test='cyclic'", "micp.bond_watch=true"])
+    assert "micp.bond_watch" in str(info.value) and "'auto' or false" in str(info.value)
+    assert sc.load("micp_treated_dense", ["cell.test='cyclic'"]).params.bond_watch == "auto"
 
 
 def test_a_bond_the_engine_found_past_its_strength_breaks_whatever_the_snapshots_last_digit():
@@ -99,17 +129,21 @@ def test_the_watch_state_survives_a_checkpoint_and_an_older_checkpoint_loads():
     _chunk(m, 1000, [6e4, 2e4, 9e4])
     back = _chain("micp.bond_watch=true")
     back.set_state(m.get_state())
-    assert back.bond_watch().bond.tolist() == m.bond_watch().bond.tolist()
+    assert back.bond_watch() is None  # the first chunk after a resume runs unwatched (stage and ranks unknown)
+    for model in (m, back):
+        _chunk(model, 1100, [6.5e4, 2e4, 9.5e4])
+    assert back.bond_watch().bond.tolist() == m.bond_watch().bond.tolist() == [0, 2]
     old = {k: v for k, v in m.get_state().items() if k not in ("shear_ratio", "watch_exits")}
     back.set_state(old)
     assert back.watch_exits == 0 and np.all(back.shear_ratio == 0)
 
 
-def test_the_watch_is_off_unless_the_scene_asks_and_its_defaults_are_the_measured_choice():
+def test_the_watch_is_on_by_default_with_the_measured_settings():
     p = sc.load("micp_treated_dense", []).params
-    assert not p.bond_watch  # benchmarks/results/bond_watch.md: it does not dominate (the calibrated largest)
-    assert (p.watch_from, p.watch_near, p.watch_every, p.watch_neighbours, p.watch_guard) == (0.3, 0.97, 10, 0, 0)
-    assert sc.load("micp_treated_dense", ["micp.bond_watch=true"]).params.bond_watch
+    assert p.bond_watch == "auto"  # benchmarks/results/bond_watch.md: it dominates the lookahead on both presets
+    assert (p.watch_from, p.watch_near, p.watch_every, p.watch_neighbours, p.watch_guard, p.watch_guard_every,
+            p.watch_lead) == (0.3, 0.97, 10, 0, 0.5, 50, 2.0)
+    assert not sc.load("micp_treated_dense", ["micp.bond_watch=false"]).params.bond_watch
 
 
 @pytest.mark.parametrize("override, field, allowed", [

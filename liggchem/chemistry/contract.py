@@ -190,6 +190,10 @@ class ShearContext:
     record: Record = field(default_factory=Record)
     d0: float | None = None
     """The 3D triaxial cell's depth (y) at the start of shear (m); None in the biaxial cell."""
+    ranks: int = 1
+    """MPI ranks the engine runs on (as it reported them)."""
+    watch: bool = False
+    """The stage runs the engine-side bond watch in its chunks (:meth:`Chemistry.bond_watch`)."""
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ from liggchem.errors import EngineError, EngineNotFound
 from liggchem.liggghts import commands as ops
 
 MARK = "LIGGCHEM_MARK"
+PROCESSOR_GRID = re.compile(r"\s*(\d+) by (\d+) by (\d+) MPI processor grid")
 _VERSION_RE = re.compile(r"LIGGGHTS \(Version ([^,)]+)")
 
 
@@ -109,6 +110,10 @@ class Engine:
     tail: collections.deque = field(default_factory=lambda: collections.deque(maxlen=60))
     version: str | None = None
     chunk: str | None = None
+    ranks: int | None = None
+    """MPI ranks the engine runs on, from its ``N by M by K MPI processor grid`` line (printed when it
+    reads a data or restart file; None before), whatever launched it (``engine.np``, or ``srun`` in a
+    job script's engine command)."""
 
     def __post_init__(self):
         self._proc: subprocess.Popen | None = None
@@ -255,6 +260,10 @@ class Engine:
             if line == mark:
                 return out
             out.append(line)
+            if "MPI processor grid" in line:
+                grid = PROCESSOR_GRID.match(line)
+                if grid:
+                    self.ranks = int(grid[1]) * int(grid[2]) * int(grid[3])
             if line.startswith("ERROR"):
                 self._drain(1.0)
                 raise self._failure(line.strip())

@@ -170,6 +170,9 @@ class Stage:
         the run table it writes, one row per sample or step (``"macro"``, ``"creep"``).
     ``deck_file``
         the stage's deck in the run directory (what the session includes to begin it).
+    ``bond_watch``
+        its chunks run a model's engine-side bond watch
+        (:meth:`~liggchem.chemistry.contract.Chemistry.bond_watch`).
     """
 
     name: ClassVar[str] = "stage"
@@ -179,6 +182,7 @@ class Stage:
     table: ClassVar[str] = "macro"
     table_columns: ClassVar[tuple[str, ...]] = ()
     deck_file: ClassVar[str] = ""
+    bond_watch: ClassVar[bool] = False
 
     def check_scene(self, scene, test: "TestType") -> None:
         """Values the stage does not use, or cannot run with, refused naming the field."""

@@ -112,7 +112,8 @@ def begin(s: Session) -> None:
     step0, h0, w0 = int(start[1]), float(start[2]), float(start[3])
     d0 = float(start[4]) if len(start) - n > 4 else None
     start_sample = np.array([float(v) for v in start[-n:]], dtype=float).reshape(1, -1)
-    s.ctx = ShearContext(scene, derived, step0, h0, w0, s.diameters, s.record, d0=d0)
+    s.ctx = ShearContext(scene, derived, step0, h0, w0, s.diameters, s.record, d0=d0, ranks=engine.ranks or 1,
+                         watch=s.test.stage.bond_watch)
     update = s.chem.after_consolidation(s.ctx)
     s.flush_record()
     apply_update(s, update, "chemistry before shear")
@@ -567,6 +568,7 @@ class ShearStage(Stage):
     treatment: ClassVar[bool] = True
     table: ClassVar[str] = "macro"
     deck_file: ClassVar[str] = deckmod.SHEAR
+    bond_watch: ClassVar[bool] = True
 
     def check_scene(self, scene, test) -> None:
         if scene.shear.intermediate_stress is not None and test.dim != 3:

@@ -277,6 +277,7 @@ class CementChemistry(Chemistry):
         self.servo_raised = False  # the lateral servo's integral gain raised (bonds have broken)
         self.watch_forced = np.zeros(0, dtype=bool)  # bonds the engine's watch found past their strength
         self.watch_exits = 0
+        self.watching = False  # micp.bond_watch resolved for the stage and engine (_resolve_watch)
         self.watch_ended = False  # the last chunk was ended by the watch
         self.servo_width = 0.0  # the cell width at the start of shear (m; 0: not known yet)
         self.last: dict[str, float] = {}
@@ -511,7 +512,14 @@ class CementChemistry(Chemistry):
     def attrs(self) -> dict[str, Any]:
         return {**super().attrs(), "micp_t_treat_s": self.p.t_treat, "micp_u_m": self.p.u_m}
 
+    def _resolve_watch(self, ctx: ShearContext) -> None:
+        """``micp.bond_watch`` for this stage and engine: 'auto' watches on one MPI rank in a stage that
+        runs the watch (each bond length the engine's loop reads is an MPI reduction)."""
+        setting = self.p.bond_watch
+        self.watching = bool(ctx.watch and (setting is True or (setting == "auto" and ctx.ranks == 1)))
+
     def after_consolidation(self, ctx: ShearContext) -> ChunkUpdate:
+        self._resolve_watch(ctx)
         self.servo_width = float(ctx.w0)
         self.check_step = int(ctx.step0)
         self._write_table(ctx)
@@ -585,7 +593,7 @@ class CementChemistry(Chemistry):
     def watched(self) -> np.ndarray:
         """Bonds whose tension the engine checks in the next chunk: intact, at load ratio >=
         ``micp.watch_from`` at the last check (none when ``micp.bond_watch`` is off)."""
-        if not self.p.bond_watch or not self.n_bonds:
+        if not self.watching or not self.n_bonds:
             return np.zeros(self.n_bonds, dtype=bool)
         near = self.load_ratio >= self.p.watch_from
         if self.p.watch_neighbours:
@@ -610,7 +618,7 @@ class CementChemistry(Chemistry):
         idx = np.flatnonzero(watched)
         capacity = self.tensile_strength * bondmod.bond_area(self.radius, self.thickness, self.section)
         guarded = None
-        if self.p.bond_watch and self.p.watch_guard > 0:
+        if self.watching and self.p.watch_guard > 0:
             g = np.flatnonzero(self.intact & ~watched & (self.harmonic() > 0))
             if g.size:
                 guarded = (self.pairs.i[g] + 1, self.pairs.j[g] + 1, self.pairs.r0[g], self.harmonic()[g], capacity[g],
@@ -686,7 +694,7 @@ class CementChemistry(Chemistry):
         """Mark bonds over their strength as broken (irreversible); return the newly broken mask."""
         broken, mode = kin.bond_break_mask(fn, fs, self.radius, self.tensile_strength, self.shear_strength,
                                            self._section_thickness())
-        if self.p.bond_watch:  # what the engine's watch found past its strength breaks (WATCH_BREAK_TOLERANCE)
+        if self.watching:  # what the engine's watch found past its strength breaks (WATCH_BREAK_TOLERANCE)
             tensile = self.ratio_parts(fn, fs)[0]
             forced = self.watch_forced if self.watch_forced.size == self.n_bonds else np.zeros(self.n_bonds, bool)
             extra = (forced | (tensile > 1.0 - WATCH_BREAK_TOLERANCE)) & ~broken
@@ -771,6 +779,7 @@ class CementChemistry(Chemistry):
         return self.delete_bonds(done)
 
     def after_chunk(self, ctx: ShearContext, data: ChunkData, chunk_time: float) -> ChunkUpdate:
+        self._resolve_watch(ctx)
         step = data.step
         intents: list = []
         timestep = None
@@ -787,13 +796,13 @@ class CementChemistry(Chemistry):
             tensile, shear = self.ratio_parts(fn, fs)
             load = np.maximum(tensile, shear)
             before = (self.load_ratio, self.shear_ratio)
-            if not self.p.bond_watch:
+            if not self.watching:
                 approach = self.approach_change(load, self.scene.shear.adaptive_tolerance)
             k_break = self.harmonic()
             new = self.apply_breakage(fn, fs, step)
             self.load_ratio = np.where(self.intact, load, 0.0)
             paced, previous = self.paced_ratios(load, shear, *before)
-            if self.p.bond_watch:  # the bonds left intact, paced as the next chunk watches them
+            if self.watching:  # the bonds left intact, paced as the next chunk watches them
                 approach = self.approach_change(paced, self.scene.shear.adaptive_tolerance, previous)
             cap = self.lookahead_cap(paced, previous, step - self.check_step)
             self.shear_ratio = np.where(self.intact, shear, 0.0)
@@ -846,7 +855,7 @@ class CementChemistry(Chemistry):
                "k_max_N_m": self.k_max(), "timestep_s": self.timestep, "change": change,
                "max_tensile_ratio": ratios[0], "max_shear_ratio": ratios[1], "max_compression_ratio": ratios[2],
                "bond_approach": approach}
-        if self.p.bond_watch:
+        if self.watching:
             row.update(watched_bonds=int(self.watched().sum()), watch_exits=self.watch_exits,
                        watch_exit=int(self.watch_ended))
             self.watch_ended = False

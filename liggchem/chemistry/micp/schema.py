@@ -87,10 +87,15 @@ class Micp(Section):
                                    "the steps the fastest-approaching bond needs, at its load rate over the last "
                                    "chunk, to reach its strength (0: chunks as shear.coupling plans them)")
     check_min_steps: int = Field(20, ge=1, description="shortest chunk check_lookahead asks for (steps)")
-    bond_watch: bool = Field(False, description="check the tension of the bonds near failure inside the engine "
-                             "(liggchem.liggghts.bondwatch): a chunk ends in the step a watched bond passes its "
-                             "strength, and the co-driver breaks it there (docs/bondwatch.md); check_lookahead then "
-                             "only paces the checks of the bonds not watched and the bonds' shear")
+    bond_watch: bool | Literal["auto"] = Field("auto", description="check the tension of the bonds near failure "
+                                               "inside the engine (liggchem.liggghts.bondwatch): a chunk ends in "
+                                               "the step a watched bond passes its strength, and the co-driver "
+                                               "breaks it there (docs/bondwatch.md); check_lookahead then only "
+                                               "paces the checks of the bonds not watched and the bonds' shear. "
+                                               "'auto': on when the engine runs on one MPI rank and the stage has "
+                                               "the watch (the shear); on several ranks every bond length it reads "
+                                               "is an MPI reduction, 30x dearer (docs/bondwatch.md); false: bonds "
+                                               "are looked at between chunks only")
     watch_from: float = Field(0.3, gt=0, le=1, description="with bond_watch: the load ratio at the last check from "
                               "which a bond is watched")
     watch_every: int = Field(10, ge=1, description="with bond_watch: steps between two checks while no watched bond "
@@ -100,12 +105,12 @@ class Micp(Section):
     watch_neighbours: int = Field(0, ge=0, le=3, description="with bond_watch: also watch the intact bonds within "
                                   "this many bond hops of a bond broken at the last check or still releasing, "
                                   "whatever their load (a break loads its neighbours faster than a check can see)")
-    watch_guard: float = Field(0.0, ge=0, lt=1, description="with bond_watch: every other intact bond is guarded: "
+    watch_guard: float = Field(0.5, ge=0, lt=1, description="with bond_watch: every other intact bond is guarded: "
                                "the chunk also ends (and the check there watches it) when one's tension passes this "
                                "fraction of its strength (0: no guards)")
-    watch_guard_every: int = Field(0, ge=0, description="with watch_guard: steps between two checks of the guards "
+    watch_guard_every: int = Field(50, ge=0, description="with watch_guard: steps between two checks of the guards "
                                    "(0: with every check of the watched bonds, every watch_every steps)")
-    watch_lead: float = Field(0.0, ge=0, le=10, description="with bond_watch: a watched bond also counts as "
+    watch_lead: float = Field(2.0, ge=0, le=10, description="with bond_watch: a watched bond also counts as "
                               "near (a guarded one as past its guard) when its length, extrapolated at its ends' "
                               "present velocities over watch_lead times the steps to the next check, is past it "
                               "(0: its length now only; a fracture loads a bond by several % of its strength per "
@@ -145,6 +150,9 @@ def check_test(scene) -> None:
     """The bond inputs of the scene's test type: 3D fields only in the 3D cell, and not beside a 2D
     value other than the default or preset one (it would be ignored)."""
     p = scene.params
+    if p.bond_watch is True and not scene.testtype.stage.bond_watch:
+        raise SceneError("micp.bond_watch", True, f"'auto' or false with cell.test = '{scene.testtype.name}' (its "
+                         f"{scene.testtype.stage.name} stage does not run the engine-side bond watch)")
     if scene.testtype.dim != 3:
         for f3, _ in THREE_D_FIELDS:
             if getattr(p, f3) is not None:
