@@ -53,9 +53,13 @@ def test_count_expressions_by_atom_id_and_dimension():
     # squared lengths to 17 digits: the engine compares against the exact float
     r = 1.0e-3 + 1.234567890123e-6
     assert repr(r * r) in bw.count_expression(bw.BondWatch([1], [2], [r], [r]), [r])
-    near, hit = bw.commands(w, 100)[:2]
-    assert near.split()[1] == f"{bw.PREFIX}near" and "y[2]-y[1])^2>2.25)" in near
-    assert hit.split()[1] == f"{bw.PREFIX}hit" and "y[2]-y[1])^2>9)" in hit
+    near, hit, nsub = bw.commands(w, 100)[:3]  # no bond near yet: near sums every bond, hit none
+    assert near.split()[1] == f"{bw.PREFIX}near" and "y[2]-y[1])^2>2.25)" in near and "y[9]-y[5]" in near
+    assert hit.split()[1] == f"{bw.PREFIX}hit" and hit.endswith('"0"') and nsub.split()[-1] == "0"
+    # the second bond near: its critical test in hit, its near test out of near
+    near, hit, nsub = bw.commands(w, 100, near=np.array([False, True]))[:3]
+    assert "y[2]-y[1]" not in near and "y[9]-y[5])^2>1)" in near
+    assert hit.endswith('"((x[2]-x[1])^2+(y[2]-y[1])^2>9)"') and nsub.split()[-1] == "1"
 
 
 def test_python_criterion_matches_the_loop_formula():
@@ -104,10 +108,14 @@ def test_loop_file_renders_with_every_name_and_commands_include_it():
     assert "pre no post no" in text and f"jump            SELF {bw.PREFIX}top" in text
     cmds = bw.commands(bw.BondWatch([1], [2], [2.0], [1.0], every=20), 12345)
     assert cmds[-1].split() == ["include", bw.LOOP_FILE]
-    assert f"{bw.PREFIX}end equal 12345" in " ".join(cmds[3].split())
-    assert f"{bw.PREFIX}every equal 20" in " ".join(cmds[4].split())
-    assert f"{bw.PREFIX}fevery equal 1" in " ".join(cmds[5].split())
-    assert cmds[2].split()[1] == f"{bw.PREFIX}guard" and cmds[2].endswith('"0"')
+    assert f"{bw.PREFIX}end equal 12345" in " ".join(cmds[4].split())
+    assert f"{bw.PREFIX}every equal 20" in " ".join(cmds[5].split())
+    assert f"{bw.PREFIX}fevery equal 1" in " ".join(cmds[6].split())
+    assert cmds[3].split()[1] == f"{bw.PREFIX}guard" and cmds[3].endswith('"0"')
+    # going on after a bond turned near: no guard formula again, the guard and fine counters kept
+    more = " ".join(bw.commands(bw.BondWatch([1], [2], [2.0], [1.0], every=20), 12345, start=False))
+    assert f"{bw.PREFIX}guard equal" not in more and f"{bw.PREFIX}gc equal" not in more
+    assert f"{bw.PREFIX}fs equal" not in more and f"{bw.PREFIX}fine equal 0" in more
     # the guards' own interval: never below every (0: at every near check); every variable the loop reads is sent
     assert f"{bw.PREFIX}gevery equal 20" in " ".join(cmds)
     slow = bw.commands(bw.BondWatch([1], [2], [2.0], [1.0], every=20, guard_every=50), 12345)
@@ -173,6 +181,21 @@ def start(tmp_path, deck: str, data: str, extra=(), np_ranks: int = 1) -> Engine
     return eng
 
 
+def watch_run(eng: Engine, watch, end: int, extra=()) -> tuple:
+    """The watch loop to ``end`` (bw.run, through the bonds turning near), its exit and every output line."""
+    lines: list[str] = []
+    first = [True]
+
+    def batch(commands):
+        out = eng.batch([*extra, *commands] if first[0] else commands)
+        first[0] = False
+        lines.extend(out)
+        return out
+
+    out, _ = bw.run(batch, watch, end)
+    return out, lines
+
+
 def last_thermo(lines: list[str]) -> tuple[int, float, float]:
     """(step, longest bond, most negative bond/local force) of the last thermo row: a run's last step."""
     rows = [ln.split() for ln in lines if len(ln.split()) == 3 and ln.split()[0].isdigit()]
@@ -193,11 +216,10 @@ def test_a_bond_pulled_past_its_strength_inside_a_chunk_ends_it_in_the_step_it_p
     try:
         # guarded only (half its capacity): the loop leaves at the first check past that, every 50 steps
         guard = bw.BondWatch.of_bonds([], [], [], [], [], every=50, guarded=([1], [2], [1e-3], [K], [capacity], 0.5))
-        out = bw.parse(eng.batch(bw.commands(guard, 5000)))
+        out = watch_run(eng, guard, 5000)[0]
         assert out.guarded == 1 and not out.hit and out.step == 1050  # 0.5 x 1e-5 m passed at step 1001
         watch = bw.BondWatch.of_bonds([1], [2], [1e-3], [K], [capacity], near=0.9, every=50)
-        lines = eng.batch(bw.commands(watch, 5000))
-        out = bw.parse(lines)
+        out, lines = watch_run(eng, watch, 5000)
         assert out is not None and out.hit and out.past == 1
         stretch_crit = capacity / (2 * K)
         step_len = v * DT
@@ -216,8 +238,7 @@ def test_a_bond_pulled_past_its_strength_inside_a_chunk_ends_it_in_the_step_it_p
         # far from its near length the loop took 50-step segments, then single steps
         assert out.single_steps <= 0.1 * out.step + 2 and out.segments < out.step / 10
         # the co-driver breaks it (K = 0) and the rest of the chunk runs to its end with no hit
-        lines = eng.batch(["bond_coeff 1 0 0.001", *bw.commands(bw.BondWatch([], [], [], []), 5000)])
-        rest = bw.parse(lines)
+        rest, lines = watch_run(eng, bw.BondWatch([], [], [], []), 5000, extra=["bond_coeff 1 0 0.001"])
         assert rest.step == 5000 and not rest.hit and last_thermo(lines)[0] == 5000
         assert last_thermo(lines)[1] > 1e-3 + 2 * stretch_crit and last_thermo(lines)[2] == 0.0
     finally:
@@ -239,12 +260,26 @@ def test_a_lead_checks_a_fast_bond_before_it_reaches_its_near_or_guard_length(tm
         guarded = ([1], [2], [1e-3], [K], [capacity], 0.5)
         guard = bw.BondWatch.of_bonds([], [], [], [], [], every=50, guarded=guarded, lead_steps=2, timestep=DT)
         assert guard.guard_lead == pytest.approx(100 * DT)
-        out = bw.parse(eng.batch(bw.commands(guard, 5000)))
+        out = watch_run(eng, guard, 5000)[0]
         assert out.guarded == 1 and not out.hit and out.step == 950
+        # a chunk cut by events every 30 steps (a release ramp's stages) still evaluates its guards
+        eng.close()
+        (tmp_path / "seg").mkdir()
+        eng = start(tmp_path / "seg", deck, data_file([[-0.5e-3, 0], [0.5e-3, 0]], [[0, 0], [0, 0]], [(1, 2)]))
+        guard = bw.BondWatch.of_bonds([], [], [], [], [], every=10, guard_every=50, guarded=guarded, timestep=DT)
+        near, left_at = None, None
+        for end in range(30, 3000, 30):
+            out, near = bw.run(eng.batch, guard, end, near=near, fresh=near is None)
+            if out.guarded:
+                left_at = out.step
+                break
+        assert left_at is not None and 1001 <= left_at <= 1001 + 60  # 0.5 x 1e-5 m passed at step 1001
+        eng.close()
+        (tmp_path / "lead").mkdir()
+        eng = start(tmp_path / "lead", deck, data_file([[-0.5e-3, 0], [0.5e-3, 0]], [[0, 0], [0, 0]], [(1, 2)]))
         watch = bw.BondWatch.of_bonds([1], [2], [1e-3], [K], [capacity], near=0.9, every=50, lead_steps=2,
                                       timestep=DT)
-        lines = eng.batch(bw.commands(watch, 5000))
-        out = bw.parse(lines)
+        out, lines = watch_run(eng, watch, 5000)
         assert out.hit and out.step == 2001 == last_thermo(lines)[0]
         # from the check at 1750 (9.25e-6 m ahead) one step at a time: 251 single steps to 2001
         assert out.single_steps == 2001 - 1750
@@ -302,7 +337,7 @@ def test_lattice_watch_leaves_at_the_first_step_any_bond_fails_and_changes_nothi
     (tmp_path / "w").mkdir()
     eng = start(tmp_path / "w", deck, data)
     try:
-        out = bw.parse(eng.batch(bw.commands(watch, n_steps)))
+        out = watch_run(eng, watch, n_steps)[0]
         watched = atoms_text(eng, tmp_path / "w", "watched.data")
         assert out.hit and out.step == first
         assert out.single_steps < first / 2 and out.segments < first  # 25-step segments until a bond neared

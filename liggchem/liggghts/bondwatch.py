@@ -51,6 +51,7 @@ Everything here is text in and text out (no process): :func:`commands` gives the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -151,14 +152,29 @@ class BondWatch:
         return int(np.asarray(self.id1).size)
 
     @cached_property
-    def definitions(self) -> tuple[str, ...]:
-        """The ``near``, ``hit`` and ``guard`` variables (built once: a chunk sends them to every loop
-        it runs, and thousands of bonds make long formulas)."""
-        near = count_expression(self, self.r_near, lead=self.lead)
-        guard = count_expression(self, self.r_guard, guarded=True, lead=self.guard_lead)
-        return (f'variable        {PREFIX}near equal "{near}"',
-                f'variable        {PREFIX}hit equal "{count_expression(self, self.r_crit)}"',
-                f'variable        {PREFIX}guard equal "{guard}"')
+    def near_terms(self) -> list[str]:
+        """Each watched bond's near test (with the lead), as the ``near`` formula sums them."""
+        return _terms(self.id1, self.id2, self.r_near, self.dims, self.lead)
+
+    @cached_property
+    def hit_terms(self) -> list[str]:
+        """Each watched bond's critical-length test, as the ``hit`` formula sums them."""
+        return _terms(self.id1, self.id2, self.r_crit, self.dims)
+
+    @cached_property
+    def guard_definition(self) -> str:
+        """The ``guard`` variable (built once: a chunk sends it to every loop it runs)."""
+        terms = _terms(self.guard_id1, self.guard_id2, self.r_guard, self.dims, self.guard_lead)
+        return f'variable        {PREFIX}guard equal "{"+".join(terms) or "0"}"'
+
+    def definitions(self, near: np.ndarray | None = None) -> tuple[str, ...]:
+        """The ``near``, ``hit`` and ``nsub`` variables for the bonds ``near`` marks as near (none by
+        default): ``near`` sums the others' near tests, ``hit`` the near bonds' critical tests."""
+        near = np.zeros(self.n, dtype=bool) if near is None else np.asarray(near, dtype=bool)
+        rest = "+".join(t for t, m in zip(self.near_terms, near) if not m) or "0"
+        hit = "+".join(t for t, m in zip(self.hit_terms, near) if m) or "0"
+        return (f'variable        {PREFIX}near equal "{rest}"', f'variable        {PREFIX}hit equal "{hit}"',
+                f"variable        {PREFIX}nsub equal {int(near.sum())}")
 
     @classmethod
     def of_bonds(cls, id1, id2, r0, k_harmonic, capacity, near: float = 0.9, every: int = 10, dims: int = 2,
@@ -220,14 +236,16 @@ def _term(i: int, j: int, r2: float, dims: int, lead: float = 0.0) -> str:
     return f"(({d}>{r2:.17g})+({ahead}>{r2:.17g})>0)"
 
 
+def _terms(id1, id2, lengths, dims: int, lead: float = 0.0) -> list[str]:
+    ids = zip(np.asarray(id1).tolist(), np.asarray(id2).tolist(), np.asarray(lengths).tolist())
+    return [_term(i, j, r * r, dims, lead) for i, j, r in ids]
+
+
 def count_expression(watch: BondWatch, lengths, guarded: bool = False, lead: float = 0.0) -> str:
     """The equal-style formula counting the watched (or the guarded) bonds longer than ``lengths``
     (m, one per bond) now, or (``lead`` > 0 s) after ``lead`` at their ends' present velocities."""
     id1, id2 = (watch.guard_id1, watch.guard_id2) if guarded else (watch.id1, watch.id2)
-    if not np.asarray(id1).size:
-        return "0"
-    ids = zip(np.asarray(id1).tolist(), np.asarray(id2).tolist(), np.asarray(lengths).tolist())
-    return "+".join(_term(i, j, r * r, watch.dims, lead) for i, j, r in ids)
+    return "+".join(_terms(id1, id2, lengths, watch.dims, lead)) or "0"
 
 
 def loop_text() -> str:
@@ -237,21 +255,72 @@ def loop_text() -> str:
     return env.get_template(TEMPLATE).render(p=PREFIX, marker=MARK)
 
 
-def commands(watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE, define: bool = True) -> list[str]:
+def commands(watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE, near: np.ndarray | None = None,
+             start: bool = True) -> list[str]:
     """Lines that run the engine from its current step to ``end_step`` in watched segments.
 
     Send them in one batch after at least one full ``run`` (the segments are ``pre no``); the
-    loop prints :data:`MARK` when it leaves (read it with :func:`parse`). ``define=False`` leaves
-    out the bonds' variables: the engine keeps those the last loop was sent (the same ``watch``
-    again, e.g. the next segment of a chunk).
+    loop prints :data:`MARK` when it leaves (read it with :func:`parse`). ``near``: the watched
+    bonds already near (checked every step); ``start=False`` continues a chunk's loop that left
+    for a bond turning near (:func:`run`), keeping its guard and fine-mode counters.
     """
-    return [*(watch.definitions if define else ()),
+    counters = ("k", "f", "fine", "nr", "h", "g", *(("fs", "gc") if start else ()))
+    return [*watch.definitions(near), *((watch.guard_definition,) if start else ()),
             f"variable        {PREFIX}end equal {int(end_step)}",
             f"variable        {PREFIX}every equal {int(watch.every)}",
             f"variable        {PREFIX}fevery equal {int(watch.fine_every)}",
             f"variable        {PREFIX}gevery equal {max(int(watch.guard_every), int(watch.every))}",
-            *(f"variable        {PREFIX}{name} equal 0" for name in ("k", "f", "fine", "fs", "nr", "h", "g", "gc")),
+            *(f"variable        {PREFIX}{name} equal 0" for name in counters),
             f"include         {loop_file}"]
+
+
+NEAR = "LIGGCHEM_BONDWATCH_NEAR"
+"""Printed by :func:`near_command`: the near test (0 or 1) of every watched bond not yet near."""
+
+
+def near_command(watch: BondWatch, near: np.ndarray) -> str:
+    """A ``print`` of the near tests of the watched bonds not marked ``near``: after the loop left for a
+    bond turning near (no step runs in between), which ones did."""
+    terms = [f"$({t})" for t, m in zip(watch.near_terms, near) if not m]
+    return f'print "{NEAR} ' + " ".join(terms) + '"'
+
+
+def run(batch, watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE,
+        near: np.ndarray | None = None, fresh: bool = True) -> tuple["WatchExit", np.ndarray]:
+    """Run the loop to ``end_step`` through ``batch`` (a callable sending lines and returning the
+    engine's output, e.g. :meth:`~liggchem.liggghts.engine.Engine.batch`) until it leaves for a hit, a
+    guard or the end step. Each time it leaves for a bond turning near, the bonds that did join the
+    near ones (checked every step from then on) and the loop goes on at the same step. Returns the last
+    exit (its segment counts summed over the loop's entries) and the near mask. A chunk's later
+    segments (after a within-chunk event) pass the mask and ``fresh=False``: the guards' and the fine
+    mode's step counters then go on from the last segment (reset, events a few steps apart would keep
+    the guards from ever being evaluated)."""
+    near = np.zeros(watch.n, dtype=bool) if near is None else np.asarray(near, dtype=bool).copy()
+    start, segments, singles = fresh, 0, 0
+    while True:
+        exit = parse(batch(commands(watch, end_step, loop_file, near, start)))
+        if exit is None:
+            raise RuntimeError(f"the bond watch printed no {MARK} line")
+        segments, singles = segments + exit.segments, singles + exit.single_steps
+        if not exit.near_exit:
+            return dataclasses.replace(exit, segments=segments, single_steps=singles), near
+        rest = np.flatnonzero(~near)
+        flags = parse_near(batch([near_command(watch, near)]), rest.size)
+        if not flags.any():  # the same formula, evaluated again at the same step: cannot differ
+            raise RuntimeError(f"the bond watch left for {exit.near} near bond(s) its {NEAR} line does not show")
+        near[rest[flags]] = True
+        start = False
+
+
+def parse_near(lines: list[str], n: int) -> np.ndarray:
+    """The near flags :func:`near_command` printed (``n`` of them)."""
+    row = next((ln for ln in reversed(lines) if ln.startswith(NEAR + " ") or ln == NEAR), None)
+    if row is None:
+        raise ValueError(f"no {NEAR} line in the engine's output")
+    values = np.array([float(v) for v in row.split()[1:]])
+    if values.size != n:
+        raise ValueError(f"{NEAR}: {values.size} values for {n} bonds")
+    return values > 0.5
 
 
 LENGTHS = "LIGGCHEM_BONDWATCH_D2"
@@ -329,8 +398,8 @@ class WatchExit:
     hit : True when it left because a watched bond was past its critical length.
     guarded : how many guarded bonds were past their guard length (> 0: it left for them).
     past : how many watched bonds were past their critical length then.
-    near : how many were past their near length at the loop's last near check (those past critical
-        included when it left by a hit).
+    near : how many watched bonds not yet near were past their near length at the loop's last near
+        check (> 0: it left for them; :func:`run` then goes on).
     segments, single_steps : ``run`` segments made, and how many of them were made while a bond was
         near (1-step segments with ``fine_every`` = 1).
     """
@@ -342,6 +411,11 @@ class WatchExit:
     segments: int
     single_steps: int
     guarded: int = 0
+
+    @property
+    def near_exit(self) -> bool:
+        """It left because a watched bond not yet near turned near (:func:`run` goes on)."""
+        return self.near > 0 and not self.hit and not self.guarded
 
 
 def parse(lines: list[str]) -> WatchExit | None:

@@ -397,7 +397,7 @@ def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[in
     loop = s.run_dir / bondwatch.LOOP_FILE
     if not loop.exists():  # written once per run directory; the loop keeps no state of its own
         loop.write_text(bondwatch.loop_text())
-    done, sent = 0, False
+    done, near = 0, None
     plan = [(o, c) for o, c in sorted(events, key=lambda e: e[0]) if 0 < o < steps] + [(steps, None)]
     for offset, out in plan:
         if offset <= done:
@@ -406,12 +406,11 @@ def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[in
             engine.run(1, setup=True, chunk=label)
             done, setup = done + 1, False
         if offset > done:
-            # the bonds' formulas once per chunk: the engine keeps them for the chunk's later segments
-            exit = bondwatch.parse(engine.batch(bondwatch.commands(watch, start + offset, define=not sent),
-                                                chunk=label))
-            sent = True
-            if exit is None:
-                raise RuntimeError(f"{label}: the bond watch printed no {bondwatch.MARK} line")
+            try:  # the bonds near failure stay near for the chunk's later segments
+                exit, near = bondwatch.run(lambda lines: engine.batch(lines, chunk=label), watch, start + offset,
+                                           near=near, fresh=near is None)
+            except RuntimeError as exc:
+                raise RuntimeError(f"{label}: {exc}") from None
             if exit.hit:
                 lengths = engine.batch([bondwatch.lengths_command(watch)], chunk=label)
                 past = bondwatch.parse_lengths(lengths, watch, exit=exit).past
