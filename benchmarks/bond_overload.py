@@ -78,26 +78,31 @@ VARIANTS = {
     "L0.5-m40": ("micp.check_lookahead=0.5", "micp.check_min_steps=40", OFF),
     "L1-m20": ("micp.check_lookahead=1", "micp.check_min_steps=20", OFF),
     # the bond watch (docs/bondwatch.md) on top of L0.5-m20
-    "watch": ("micp.bond_watch=true", "micp.watch_from=0.5", "micp.watch_near=0.9"),
-    "watch-e5": ("micp.bond_watch=true", "micp.watch_from=0.5", "micp.watch_near=0.9", "micp.watch_every=5"),
-    "watch-w0.3": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.9"),
+    "watch-0.5-0.9": ("micp.bond_watch=true", "micp.watch_from=0.5", "micp.watch_near=0.9", "micp.watch_guard=0",
+                      "micp.watch_lead=0"),
+    "watch-e5": ("micp.bond_watch=true", "micp.watch_from=0.5", "micp.watch_near=0.9", "micp.watch_every=5", "micp.watch_guard=0", "micp.watch_lead=0"),
+    "watch-w0.3": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.9", "micp.watch_guard=0", "micp.watch_lead=0"),
     "watch-n0.97-h2": ("micp.bond_watch=true", "micp.watch_from=0.5", "micp.watch_near=0.97",
-                       "micp.watch_neighbours=2"),
-    "watch-w0.3-n0.97": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97"),
+                       "micp.watch_neighbours=2", "micp.watch_guard=0", "micp.watch_lead=0"),
+    "watch-w0.3-n0.97": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97", "micp.watch_guard=0", "micp.watch_lead=0"),
     "watch-w0.3-n0.97-g0.5": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97",
-                              "micp.watch_guard=0.5"),
+                              "micp.watch_guard=0.5", "micp.watch_guard_every=0", "micp.watch_lead=0"),
     "watch-g0.5-ge50": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97",
-                        "micp.watch_guard=0.5", "micp.watch_guard_every=50"),
+                        "micp.watch_guard=0.5", "micp.watch_guard_every=50", "micp.watch_lead=0"),
     "watch-g0.5-ge50-e5": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97",
-                           "micp.watch_guard=0.5", "micp.watch_guard_every=50", "micp.watch_every=5"),
+                           "micp.watch_guard=0.5", "micp.watch_guard_every=50", "micp.watch_every=5", "micp.watch_lead=0"),
+    # the shipped defaults (docs/bondwatch.md): watch_from 0.3, watch_near 0.97, watch_every 10, guards at
+    # 0.5 every 50 steps, near and guard tests extrapolated over watch_lead 2 check intervals, the
+    # every-step test over the near bonds only
+    "watch": ("micp.bond_watch=true",),
     # the near and guard tests extrapolated over watch_lead check intervals (docs/bondwatch.md)
-    "watch-lead2": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97", "micp.watch_lead=2"),
+    "watch-lead2": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97", "micp.watch_lead=2", "micp.watch_guard=0"),
     "watch-lead2-g0.5": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97", "micp.watch_lead=2",
-                         "micp.watch_guard=0.5"),
+                         "micp.watch_guard=0.5", "micp.watch_guard_every=0"),
     "watch-lead2-g0.5-ge50": ("micp.bond_watch=true", "micp.watch_from=0.3", "micp.watch_near=0.97",
                               "micp.watch_lead=2", "micp.watch_guard=0.5", "micp.watch_guard_every=50"),
     "watch-w0.1-n0.97-e5": ("micp.bond_watch=true", "micp.watch_from=0.1", "micp.watch_near=0.97",
-                            "micp.watch_every=5"),
+                            "micp.watch_every=5", "micp.watch_guard=0", "micp.watch_lead=0"),
 }
 
 
