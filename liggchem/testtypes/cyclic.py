@@ -76,6 +76,10 @@ sigma3, coordination: at its end; area_deviation: the largest |A/A0 - 1| (|V/V0 
 segment ends; mean_xi, mean_phi, bonds_intact: the chemistry state at its end (0 without chemistry)."""
 OVERSHOOT_WARN = 0.2
 """A run whose turns overshoot q_cyc by more than this (relative) says so."""
+SINE_PHASE_STEP = 2.0 * math.pi / 64
+"""The sinusoidal strain waveform's largest phase advance in one control segment (64 segments a cycle at
+least): the platens' speed then changes from segment to segment by at most 2 pi / 64 ~ 0.1 of its peak,
+the jump the triangular waveform makes at a turn at the default cyclic.min_speed."""
 LATERAL = {2: (("W", "left", "right"),), 3: (("W", "left", "right"), ("D", "front", "back"))}
 """(dimension, wall at its low end, wall at its high end) of the lateral walls of each cell."""
 
@@ -85,14 +89,25 @@ class Cyclic(Section):
 
     section_name: ClassVar[str] = "cyclic"
     csr: float = Field(0.1, gt=0, lt=1, description="cyclic stress ratio CSR = q_cyc / (2 sigma'3,0): the platens "
-                       "turn at q = +-q_cyc")
-    control: Literal["stress"] = Field("stress", description="what the turns follow: the deviator amplitude "
-                                       "(stress-controlled; strain control is not implemented)")
-    waveform: Literal["triangular"] = Field("triangular", description="the platens' displacement in time between "
-                                            "turns (triangular, with slowed turns: cyclic.ramp)")
+                       "turn at q = +-q_cyc (stress control; unused under cyclic.control = 'strain', where the q "
+                       "amplitude of each cycle is recorded instead)")
+    control: Literal["stress", "strain"] = Field("stress", description="what the turns follow: the deviator "
+                                                 "amplitude (stress: +-q_cyc from cyclic.csr) or the axial strain "
+                                                 "amplitude (strain: +-cyclic.strain_amplitude from the stage's "
+                                                 "start)")
+    strain_amplitude: float = Field(1e-3, ge=1e-6, le=0.05, description="single-amplitude axial strain of "
+                                    "cyclic.control = 'strain', from the axial strain at the start of the stage "
+                                    "(must be below cyclic.strain_da_limit / 2; unused under stress control)")
+    waveform: Literal["triangular", "sinusoidal"] = Field("triangular", description="the platens' motion in time "
+                                                          "between turns: triangular (constant speed, slowed "
+                                                          "turns: cyclic.ramp) or sinusoidal (strain: the "
+                                                          "position on a sine; stress: the speed shaped by "
+                                                          "sqrt(1 - (q/q_cyc)^2)): docs/cyclic.md")
     ru_limit: float = Field(0.95, gt=0, le=1, description="liquefaction when r_u = (p'0 - p') / p'0 reaches it")
     strain_da_limit: float = Field(0.05, gt=0, le=0.5, description="liquefaction when the double-amplitude axial "
-                                   "strain within a cycle reaches it")
+                                   "strain within a cycle reaches it (stress control; under strain control the "
+                                   "double amplitude is imposed, 2 cyclic.strain_amplitude, and this criterion "
+                                   "is not checked)")
     max_cycles: int = Field(50, ge=1, le=10000, description="cycles at most (the run then stops unliquefied, N_L "
                             "none)")
     inertial_number: float = Field(1e-4, gt=0, le=1e-3, description="the platens' top speed as an inertial number "
@@ -103,10 +118,13 @@ class Cyclic(Section):
                                "walls' velocities are set at its start)")
     min_segment_steps: int = Field(20, ge=1, le=1_000_000, description="steps of a control segment at least (the "
                                    "one before a turn is shortened to the predicted steps, not below this)")
-    ramp: float = Field(0.1, gt=0, le=0.5, description="the platens slow down within ramp * 2 q_cyc of a turn and "
-                        "speed up over as much after it (a velocity jump at a turn is a stress wave rho c dv)")
+    ramp: float = Field(0.1, gt=0, le=0.5, description="triangular waveform: the platens slow down within ramp * 2 "
+                        "q_cyc (strain control: ramp * 2 cyclic.strain_amplitude) of a turn and speed up over as "
+                        "much after it (a velocity jump at a turn is a stress wave rho c dv); unused by the "
+                        "sinusoidal waveform")
     min_speed: float = Field(0.1, gt=0, le=1, description="the platens' slowest speed near a turn, over their top "
-                             "speed")
+                             "speed (triangular waveform, and sinusoidal under stress control; unused by the "
+                             "sinusoidal strain waveform, which follows its sine)")
 
 
 @dataclass
@@ -136,7 +154,11 @@ class CyclicState(shearmod.ShearState):
     chem_columns: dict | None = None    # the chemistry state in force during the chunk under way
     values: dict | None = None          # the engine's state at the last segment end (sample fields)
     drive: dict | None = None           # each wall's vel_max in force (m/s)
+    moving: dict | None = None          # each wall's inward velocity in force (strain control; m/s)
     redrive: bool = True                # set every wall's vel_max again before the next segment
+    eps0: float = 0.0                   # axial strain at the start of the stage (strain control's origin)
+    eps_turn: float = 0.0               # axial strain at the last turn (strain control; the start: eps0)
+    phase: float = 0.0                  # the sine's phase at the last segment end (sinusoidal strain control)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -158,12 +180,19 @@ def measure(values: dict[str, float], dim: int) -> float:
 
 
 def wall_commands(values: dict[str, float], dim: int, direction: int, steps: int, dt: float, platen_speed: float,
-                  area0: float, drive: dict[str, float], top_speed: float) -> tuple[list[str], bool]:
+                  area0: float, drive: dict[str, float], top_speed: float, moving: dict[str, float] | None = None
+                  ) -> tuple[list[str], bool]:
     """The walls' velocities for the next ``steps``: each platen at ``platen_speed`` (closing for
     direction +1), the lateral walls so that the area (volume) at the end of the segment is ``area0``
     (in 3D both lateral dimensions scaled alike). ``drive``: each wall's vel_max in force (updated
     here). Returns (commands, whether the next run needs a set-up: a wall whose speed exceeds its
-    vel_max gets a new one, twice the speed, which acts only after a set-up)."""
+    vel_max gets a new one, twice the speed, which acts only after a set-up).
+
+    ``moving`` (strain control): each wall's inward velocity in force (updated here; empty: at rest). A
+    servo wall takes the first step of a run at the velocity its controller computed at the end of the
+    step before, a set-up or not (measured: the platens' height otherwise departs from the plan by
+    exactly one step of the speed change), so with ``moving`` each wall is given the velocity that,
+    after that first step, still ends the segment where the plan puts it (``steps`` >= 2)."""
     duration = steps * dt
     h_end = values["H"] - 2.0 * direction * platen_speed * duration
     speeds = {"bottom": (platen_speed, direction > 0), "top": (platen_speed, direction > 0)}
@@ -173,9 +202,15 @@ def wall_commands(values: dict[str, float], dim: int, direction: int, steps: int
         change = values[d] * (factor - 1.0)  # > 0: the walls move apart
         speed = abs(change) / (2.0 * duration)
         speeds[lo] = speeds[hi] = (speed, change < 0)
+    if moving is not None and steps >= 2:  # the first step goes at the velocity in force
+        for wall, (speed, inward) in list(speeds.items()):
+            u = ((speed if inward else -speed) * steps - moving.get(wall, 0.0)) / (steps - 1)
+            speeds[wall] = (abs(u), u > 0 if u != 0 else inward)
     out: list[str] = []
     setup = False
     for wall, (speed, inward) in speeds.items():
+        if moving is not None:
+            moving[wall] = speed if inward else -speed
         if speed > drive.get(wall, 0.0):
             drive[wall] = max(2.0 * speed, top_speed)
             out += ops.wall_drive(wall, drive[wall])
@@ -255,20 +290,33 @@ def begin(s: Session) -> CyclicState:
     sigma1, s_lat, p = mean_stress(values, dim)
     st = CyclicState(**{k: v for k, v in s.state.to_dict().items()})
     st.area0, st.sigma3_0, st.p0 = measure(values, dim), s_lat, p
-    st.q_cyc = 2.0 * cy.csr * s_lat
+    strain = cy.control == "strain"
+    st.q_cyc = 0.0 if strain else 2.0 * cy.csr * s_lat
+    st.eps0 = st.eps_turn = (st.h0 - values["H"]) / st.h0
+    st.phase = 0.0
     st.cycle = _new_cycle()
     if not (s_lat > 0 and p > 0):
         raise EngineError(f"no compressive stress at the start of the cyclic stage (sigma3 {s_lat:g} Pa, p' {p:g} Pa)",
                           chunk="cyclic set-up")
     st.values = values
     s.state = st
-    s.results.set_attrs({"csr": cy.csr, "q_cyc_Pa": st.q_cyc, "sigma3_0_Pa": s_lat, "p0_Pa": p,
-                         "sigma1_0_Pa": sigma1, "area0": st.area0, "ru_limit": cy.ru_limit,
-                         "strain_da_limit": cy.strain_da_limit, "strain_rate_per_s": s.derived.strain_rate},
-                        group=TABLE)
-    s.progress.say(f"cyclic: CSR {cy.csr:g} (q_cyc {st.q_cyc / 1e3:.4g} kPa on sigma'3,0 {s_lat / 1e3:.4g} kPa) at "
-                   f"constant {'area' if dim == 2 else 'volume'}, to r_u {cy.ru_limit:g} or DA {cy.strain_da_limit:g}",
-                   force=True, kind="stage", stage="cyclic")
+    attrs = {"csr": cy.csr, "q_cyc_Pa": st.q_cyc, "sigma3_0_Pa": s_lat, "p0_Pa": p,
+             "sigma1_0_Pa": sigma1, "area0": st.area0, "ru_limit": cy.ru_limit,
+             "strain_da_limit": cy.strain_da_limit, "strain_rate_per_s": s.derived.strain_rate,
+             "control": cy.control, "waveform": cy.waveform}
+    if strain:  # no q_cyc, no strain criterion: the strain amplitude is imposed
+        attrs.update(csr=math.nan, q_cyc_Pa=math.nan, strain_da_limit=math.nan,
+                     strain_amplitude=cy.strain_amplitude, eps_a0=st.eps0)
+    s.results.set_attrs(attrs, group=TABLE)
+    where = f"constant {'area' if dim == 2 else 'volume'}"
+    if strain:
+        s.progress.say(f"cyclic: strain-controlled, amplitude {cy.strain_amplitude:g} ({cy.waveform}) on sigma'3,0 "
+                       f"{s_lat / 1e3:.4g} kPa at {where}, to r_u {cy.ru_limit:g}", force=True, kind="stage",
+                       stage="cyclic")
+    else:
+        s.progress.say(f"cyclic: CSR {cy.csr:g} (q_cyc {st.q_cyc / 1e3:.4g} kPa on sigma'3,0 {s_lat / 1e3:.4g} kPa) at "
+                       f"{where}, to r_u {cy.ru_limit:g} or DA {cy.strain_da_limit:g}",
+                       force=True, kind="stage", stage="cyclic")
     return st
 
 
@@ -315,8 +363,13 @@ def _end_chunk(s: Session, st: CyclicState, label: str) -> None:
 
 
 def speed_factor(st: CyclicState, cy: Cyclic, q: float) -> float:
-    """The platens' speed over their top speed: a trapezoid in q between two turns (min_speed at a turn,
-    1 beyond ramp * 2 q_cyc from it)."""
+    """The platens' speed over their top speed under stress control: triangular, a trapezoid in q between
+    two turns (min_speed at a turn, 1 beyond ramp * 2 q_cyc from it); sinusoidal, sqrt(1 - (q/q_cyc)^2)
+    and not below min_speed (a linear material's q then follows q_cyc sin(omega t): its dq/dt is
+    q_cyc omega cos(omega t) = q_cyc omega sqrt(1 - (q/q_cyc)^2), and its q is proportional to the
+    platens' displacement)."""
+    if cy.waveform == "sinusoidal":
+        return max(cy.min_speed, math.sqrt(max(0.0, 1.0 - (q / st.q_cyc) ** 2)))
     span = cy.ramp * 2.0 * st.q_cyc
     to_go = st.q_cyc - st.direction * q
     travelled = abs(q - st.q_turn)
@@ -340,6 +393,62 @@ def _segment_steps(st: CyclicState, cy: Cyclic, q: float, factor: float) -> int:
     return max(1, min(n, st.chunk_left))
 
 
+def _landing_steps(n: int, to_turn: float) -> int:
+    """Steps of a segment allowed ``n`` steps, ``to_turn`` steps (not an integer) before a turn: one that
+    can reach the turn is shortened to the steps that do, at least 2; one that would leave a single step
+    to the turn leaves 2 (a wall takes the first step of a segment at the velocity in force: a one-step
+    segment cannot be planned, :func:`wall_commands`)."""
+    if n >= to_turn:
+        return min(n, max(2, math.ceil(to_turn)))
+    if to_turn - n <= 1 and n >= 3:
+        return n - 1
+    return n
+
+
+def strain_segment(st: CyclicState, cy: Cyclic, h: float, dt: float, top_speed: float, rate: float
+                   ) -> tuple[int, float, bool, float]:
+    """The next segment under strain control, from the platens' height ``h`` now: (steps, each platen's
+    speed, whether it ends on a turn, the sine's phase at its end). The platens' height at the end is
+    planned: a turn at H = h0 (1 - eps0 -+ amp), so each turn lands on the amplitude from wherever the
+    last segment ended (no drift from cycle to cycle).
+
+    Triangular: the speed is the trapezoid of the stress control's, in strain (min_speed at a turn, the
+    top speed beyond ramp * 2 amp from it); a segment goes at most twice the last one (at least
+    min_segment_steps) and, in the slowing ramp, half the way to the turn (at least min_segment_steps),
+    the way being known here, not predicted; once a segment can reach the turn it is shortened to the
+    steps that do and its speed lowered to land on it. Sinusoidal: eps_a = eps0 + amp sin(phase), the
+    phase advancing rate dt / amp a step (period T = 2 pi amp / rate: the sine's peak closing speed is
+    the triangular top speed's); each segment ends on the sine (its speed the chord's), advances the
+    phase by at most SINE_PHASE_STEP, and the one before a turn ends at the turn's phase
+    (pi/2 + k pi), stretched by less than two steps' time (:func:`_landing_steps`)."""
+    amp = cy.strain_amplitude
+    if cy.waveform == "sinusoidal":
+        per_step = rate * dt / amp
+        turn = math.pi / 2.0 + (st.half_cycles - 1) * math.pi
+        to_turn = (turn - st.phase) / per_step
+        n = _landing_steps(max(1, min(cy.segment_steps, int(SINE_PHASE_STEP / per_step), st.chunk_left)), to_turn)
+        landing = n >= to_turn
+        phase = turn if landing else st.phase + n * per_step
+        h_end = st.h0 * (1.0 - st.eps0 - amp * math.sin(phase))
+    else:
+        eps = (st.h0 - h) / st.h0
+        span = cy.ramp * 2.0 * amp
+        to_go = amp - st.direction * (eps - st.eps0)
+        factor = max(cy.min_speed, min(1.0, to_go / span, abs(eps - st.eps_turn) / span))
+        speed = top_speed * factor
+        h_end = st.h0 * (1.0 - st.eps0 - st.direction * amp)
+        to_turn = st.direction * (h - h_end) / (2.0 * speed * dt)  # steps at this speed
+        n = min(cy.segment_steps, 2 * max(st.last_steps, cy.min_segment_steps))
+        if factor > cy.min_speed:
+            n = min(n, max(cy.min_segment_steps, math.ceil(0.5 * to_turn)))
+        n = _landing_steps(max(1, min(n, st.chunk_left)), to_turn)
+        landing = n >= to_turn
+        if not landing:
+            return n, speed, False, st.phase
+        phase = st.phase
+    return n, max(0.0, st.direction * (h - h_end)) / (2.0 * n * dt), landing, phase
+
+
 def loop(s: Session, st: CyclicState) -> None:
     from liggchem.pipeline.stages import run_chunk, send  # the run machinery: h5py, pandas
 
@@ -347,6 +456,8 @@ def loop(s: Session, st: CyclicState) -> None:
     dim = s.test.dim
     rate = s.derived.strain_rate * cy.inertial_number / s.scene.shear.inertial_number
     top_speed = 0.5 * rate * st.h0  # each platen moves at half the closing speed
+    strain = cy.control == "strain"
+    landing, phase_end = False, st.phase
     values = st.values
     now = _track(st, values, dim)
     if st.half_cycles == 1 and st.chunks_done == 0:
@@ -357,8 +468,11 @@ def loop(s: Session, st: CyclicState) -> None:
         signals.check()
         if st.chunk_left <= 0:
             _start_chunk(s, st)
-        factor = speed_factor(st, cy, now["q"])
-        n = _segment_steps(st, cy, now["q"], factor)
+        if strain:
+            n, strain_speed, landing, phase_end = strain_segment(st, cy, values["H"], st.dt, top_speed, rate)
+        else:
+            factor = speed_factor(st, cy, now["q"])
+            n = _segment_steps(st, cy, now["q"], factor)
         label = f"cyclic half-cycle {st.half_cycles} (steps {st.step}-{st.step + n})"
         done = st.chunk_steps - st.chunk_left
         due = [(o - done, c) for o, c in st.events if done < o < done + n]
@@ -366,12 +480,14 @@ def loop(s: Session, st: CyclicState) -> None:
         for c in at_start:
             st.setup = send(s, c, label) or st.setup
             st.redrive = True
-        speed = top_speed * factor
+        speed = strain_speed if strain else top_speed * factor
         if st.redrive:  # the walls' vel_max at start, or after chemistry commands (which may set a servo's)
             st.drive = {}
             st.redrive = False
+        if strain and st.moving is None:  # the stage's start or a resume: the walls at rest (the velocity
+            st.moving = {}                # in force survives a set-up: measured after a checkpoint's redrive)
         commands, setup = wall_commands(values, dim, st.direction, n, st.dt, speed, st.area0, st.drive,
-                                          top_speed)
+                                          top_speed, st.moving)
         s.engine.batch(commands, chunk=label)
         run_chunk(s, n, st.setup or setup, due, label)
         st.setup = False
@@ -380,6 +496,7 @@ def loop(s: Session, st: CyclicState) -> None:
         st.chunk_left -= n
         values = st.values = _state(s, label)
         now = _track(st, values, dim)
+        st.phase = phase_end
         if st.direction * (now["q"] - q_prev) > 0:  # the rate towards the target (kept through a turn)
             st.rate = abs(now["q"] - q_prev) / n / max(speed / top_speed, 1e-12)  # at top speed
         q_prev = now["q"]
@@ -392,13 +509,18 @@ def loop(s: Session, st: CyclicState) -> None:
         liquefied = ""
         if now["ru"] >= cy.ru_limit:
             liquefied = "r_u"
-        elif st.cycle["e_max"] - st.cycle["e_min"] >= cy.strain_da_limit:
+        elif not strain and st.cycle["e_max"] - st.cycle["e_min"] >= cy.strain_da_limit:  # imposed under strain
             liquefied = "strain"
         if liquefied:
             st.liquefied, st.criterion, st.n_l = 1, liquefied, 0.5 * st.half_cycles
             break
-        if st.direction * now["q"] >= st.q_cyc:  # a turn
-            st.overshoot = max(st.overshoot, abs(now["q"]) / st.q_cyc - 1.0)
+        turned = landing if strain else st.direction * now["q"] >= st.q_cyc
+        if turned:  # a turn
+            if strain:  # the landing's error: |eps_a - eps0| at the turn over the amplitude, minus 1
+                st.overshoot = max(st.overshoot, abs(st.direction * (now["eps"] - st.eps0) / cy.strain_amplitude - 1))
+                st.eps_turn = now["eps"]
+            else:
+                st.overshoot = max(st.overshoot, abs(now["q"]) / st.q_cyc - 1.0)
             st.direction = -st.direction
             st.q_turn = now["q"]
             st.rate = 0.0  # measured again after the turn
@@ -426,13 +548,13 @@ def loop(s: Session, st: CyclicState) -> None:
         _write_cycle(s, st, now, values, complete=False)
     s.results.set_attrs({"liquefied": st.liquefied, "N_L": st.n_l, "criterion": st.criterion,
                          "half_cycles": st.half_cycles, "worst_area_deviation": st.worst_area,
-                         "turn_overshoot": st.overshoot}, group=TABLE)
+                         ("turn_strain_error" if strain else "turn_overshoot"): st.overshoot}, group=TABLE)
     s.results.flush()
     head = (f"liquefied ({st.criterion}) at N_L = {st.n_l:g}" if st.liquefied
             else f"not liquefied in {cy.max_cycles} cycles")
     s.progress.say(f"cyclic: {head}; |A/A0 - 1| <= {st.worst_area:.2g} at the segment ends", force=True,
                    kind="stage", stage="cyclic")
-    if st.overshoot > OVERSHOOT_WARN:
+    if not strain and st.overshoot > OVERSHOOT_WARN:
         s.progress.say(f"warning: the turns overshot q_cyc = {st.q_cyc:.4g} Pa by up to {100 * st.overshoot:.0f} % "
                        "(a small q_cyc reached within the shortest segment, or noisy wall stresses): lower "
                        "cyclic.min_segment_steps, cyclic.min_speed or cyclic.inertial_number", force=True,
@@ -480,6 +602,12 @@ def summarise(run_dir: Path, scene, results, finished: bool) -> dict[str, Any]:
                "r_u_final": float(last["r_u"]), "eps_a_da_final": float(last["eps_a_da"]),
                "worst_area_deviation": float(attrs.get("worst_area_deviation", np.nan)),
                "worst_sample_eps_vol": eps_vol, "finished": int(finished)}
+    if cy.control == "strain":  # no q_cyc: the landing of the turns on +-amp, and the q amplitude per cycle
+        q_amp = 0.5 * (table["q_max_Pa"] - table["q_min_Pa"])
+        summary.update(csr=float("nan"), q_cyc_Pa=float("nan"), turn_overshoot=float("nan"), strain_amplitude=cy.strain_amplitude,
+                       turn_strain_error=float(attrs.get("turn_strain_error", np.nan)), q_amplitude_first_Pa=float(q_amp.iloc[0]),
+                       q_amplitude_last_Pa=float(q_amp.iloc[-1]))
+    summary.update(control=cy.control, waveform=cy.waveform)
     results.set_attrs(summary, group="summary")
     return summary
 
@@ -500,6 +628,11 @@ class CyclicStage(Stage):
         if cy.min_segment_steps > cy.segment_steps:
             raise SceneError("cyclic.min_segment_steps", cy.min_segment_steps,
                              f"a number <= cyclic.segment_steps = {cy.segment_steps}")
+        if cy.control == "strain" and 2.0 * cy.strain_amplitude >= cy.strain_da_limit:
+            raise SceneError("cyclic.strain_amplitude", cy.strain_amplitude,
+                             f"a number < cyclic.strain_da_limit / 2 = {cy.strain_da_limit / 2:g} with cyclic.control = "
+                             "'strain' (its double amplitude is imposed: the strain criterion would be met by "
+                             "construction)")
         if scene.output.checkpoint_strain > 0:
             raise SceneError("output.checkpoint_strain", scene.output.checkpoint_strain,
                              f"0 with cell.test = '{test.name}' (the cyclic stage checkpoints every "
@@ -523,7 +656,7 @@ class CyclicStage(Stage):
         cyclic.csv is cut back to the rows /cyclic had at the checkpoint."""
         st = CyclicState.from_dict(meta["driver"])
         st.resumes += 1
-        st.setup, st.redrive = True, True
+        st.setup, st.redrive, st.moving = True, True, None
         setup_text = (run_dir / st.setup_file).read_text()
         commands = (resume_setup_commands(setup_text, manifest.restart)
                     + resume_shear_commands((run_dir / st.shear_file).read_text(), st.h0, st.w0, st.d0)
@@ -558,6 +691,13 @@ class CyclicStage(Stage):
             return []
         head = (f"liquefied ({summary['criterion']}) at N_L = {summary['N_L']:g}" if summary["liquefied"]
                 else f"not liquefied in {summary['cycles']} cycle(s)")
+        if summary.get("control") == "strain":
+            return [f"cyclic strain amplitude {100 * summary['strain_amplitude']:.4g} % ({summary['waveform']}): "
+                    f"{head}; r_u {summary['r_u_final']:.3f}, q amplitude {summary['q_amplitude_first_Pa'] / 1e3:.4g} "
+                    f"-> {summary['q_amplitude_last_Pa'] / 1e3:.4g} kPa (first -> last cycle); turns on the "
+                    f"amplitude within {summary['turn_strain_error']:.2g}; area held within "
+                    f"{summary['worst_area_deviation']:.2g} (segment ends), {summary['worst_sample_eps_vol']:.2g} "
+                    "(every sample)"]
         return [f"cyclic CSR {summary['csr']:g}: {head}; r_u {summary['r_u_final']:.3f}, DA "
                 f"{100 * summary['eps_a_da_final']:.3f} %; area held within {summary['worst_area_deviation']:.2g} "
                 f"(segment ends), {summary['worst_sample_eps_vol']:.2g} (every sample)"]
