@@ -184,3 +184,52 @@ def test_the_command_line_runs_the_shipped_scene(tmp_path, cache):
     assert done.returncode == 0, done.stderr[-2000:]
     assert "cyclic CSR 0.12" in done.stdout
     assert (out / "cyclic.csv").exists() and lc.Run.open(out).summary["cycles"] == 1
+
+
+def test_strain_control_cycles_the_axial_strain_between_the_amplitudes_at_constant_area(tmp_path_factory, cache):
+    """cyclic.control = 'strain' (the triangular waveform in 2D, with a checkpoint every two chunks: a
+    set-up between segments; the sinusoidal one in the 3D cuboid): the turns land on +-amp to ~1e-11
+    (the wall heights planned, each wall's first step at the velocity in force compensated), eps_a stays
+    within +-amp in every sample, the area (volume) holds to round-off at the segment ends, q is
+    recorded per cycle, and the loose cell's r_u rises from cycle to cycle (measured 0.07 -> 0.18 at amp
+    3e-3: docs/cyclic.md). The strain criterion is not checked (the double amplitude is imposed)."""
+    amp = 3e-3
+    values = {**LOOSE, "cyclic.control": "strain", "cyclic.strain_amplitude": amp, "cyclic.max_cycles": 2,
+              "shear.chunk_steps": 500, "output.checkpoint_every": 2}
+    run = _run(tmp_path_factory, cache, "default", values, "strain")
+    t, s = run.table, run.summary
+    assert run.status == "finished" and _finite(t) and len(t) == 2 and (t["complete"] == 1).all()
+    assert s["control"] == "strain" and s["criterion"] == "max_cycles" and math.isnan(s["N_L"])
+    assert s["turn_strain_error"] < 1e-9 and math.isnan(s["turn_overshoot"]) and math.isnan(s["q_cyc_Pa"])
+    assert np.allclose(t["eps_a_max"], amp, rtol=1e-6) and np.allclose(t["eps_a_min"], -amp, rtol=1e-6)
+    assert np.abs(run.macro["eps_axial"]).max() <= amp * (1 + 1e-9)
+    assert s["worst_area_deviation"] < 1e-11 and s["worst_sample_eps_vol"] < 1e-5
+    assert (t["q_max_Pa"] > 0).all() and (t["q_min_Pa"] < 0).all() and s["q_amplitude_last_Pa"] > 0
+    assert t["r_u"].iloc[1] > t["r_u"].iloc[0] > 0.02
+    sine = _run(tmp_path_factory, cache, "triaxial_3d", {**SMALL, "cell.test": "cyclic_3d", "cell.n_grains": 200,
+                "cyclic.control": "strain", "cyclic.waveform": "sinusoidal", "cyclic.strain_amplitude": 2e-3,
+                "cyclic.max_cycles": 1}, "strain_3d")
+    t3, s3 = sine.table, sine.summary
+    assert sine.status == "finished" and sine.test.dim == 3 and _finite(t3) and len(t3) == 1
+    assert s3["turn_strain_error"] < 1e-9 and s3["worst_area_deviation"] < 1e-11 and s3["waveform"] == "sinusoidal"
+    assert np.abs(sine.macro["eps_axial"]).max() <= 2e-3 * (1 + 1e-9)
+
+
+def test_the_sinusoidal_stress_waveform_reaches_its_turns_with_the_platens_slowing_as_a_sine(tmp_path_factory,
+                                                                                            cache):
+    """cyclic.waveform = 'sinusoidal' under stress control: the platens' speed follows v_top sqrt(1 -
+    (q/q_cyc)^2) (sample by sample, correlation 0.84 measured; the triangular waveform's trapezoid 0.51),
+    the turns reach +-q_cyc within the module's overshoot allowance at inertial number 1e-3, and the area
+    holds as with the triangular waveform."""
+    run = _run(tmp_path_factory, cache, "default", {**LOOSE, "cyclic.csr": 0.12, "cyclic.max_cycles": 2,
+                                                     "cyclic.waveform": "sinusoidal"}, "sine")
+    t, s, m = run.table, run.summary, run.macro
+    assert run.status == "finished" and _finite(t) and s["waveform"] == "sinusoidal"
+    complete = t[t["complete"] == 1]
+    assert len(complete) >= 1 and (complete["q_max_Pa"] >= s["q_cyc_Pa"]).all()
+    assert (complete["q_min_Pa"] <= -s["q_cyc_Pa"]).all() and s["turn_overshoot"] < 0.5
+    assert s["worst_area_deviation"] < 1e-7 and s["worst_sample_eps_vol"] < 1e-5
+    x = (m["q_Pa"] / s["q_cyc_Pa"]).to_numpy()
+    speed = np.abs(np.diff(m["eps_axial"].to_numpy()) / np.diff(m["time_mech_s"].to_numpy()))
+    shape = np.sqrt(np.clip(1 - (0.5 * (x[1:] + x[:-1])) ** 2, 0, 1))
+    assert np.corrcoef(speed, shape)[0, 1] > 0.7
