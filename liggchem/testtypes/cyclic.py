@@ -12,16 +12,29 @@ the shear's strain rate scaled), slowing down near a turn and speeding up after 
 lateral walls move so that the cell's area W H (2D) or volume W D H (3D) at the end of each segment
 equals its value at the start of the stage (the platens' end positions are known in advance, so no
 error accumulates from segment to segment; within a segment the area departs from it by second order
-in the segment's strain). The loading is stress-controlled: it turns from compression to extension
-when q = sigma1 - sigma_lat reaches +q_cyc and back at -q_cyc, with q_cyc = 2 CSR sigma'3,0
-(``cyclic.csr``; sigma'3,0 the lateral stress at the start of the stage), so the waveform is
-triangular in displacement. The segment before a turn is shortened to the steps the last segment's
-dq/dstep predicts (never below ``cyclic.min_segment_steps``); after a turn the rate is measured again
-over a shortest segment (unloading is stiffer than the loading before it).
+in the segment's strain). Stress control (``cyclic.control = "stress"``, the default): the loading
+turns from compression to extension when q = sigma1 - sigma_lat reaches +q_cyc and back at -q_cyc,
+with q_cyc = 2 CSR sigma'3,0 (``cyclic.csr``; sigma'3,0 the lateral stress at the start of the stage),
+so the default waveform is triangular in displacement. The segment before a turn is shortened to the
+steps the last segment's dq/dstep predicts (never below ``cyclic.min_segment_steps``); after a turn the
+rate is measured again over a shortest segment (unloading is stiffer than the loading before it).
+``cyclic.waveform = "sinusoidal"`` replaces the trapezoid by the speed v_top max(min_speed,
+sqrt(1 - (q/q_cyc)^2)), which makes a linear cell's q a sine in time (:func:`speed_factor`).
+
+Strain control (``cyclic.control = "strain"``): the platens turn at eps_a = eps0 +- amp
+(``cyclic.strain_amplitude``, eps0 the axial strain at the start of the stage). The platens' height at
+each segment's end is planned (:func:`strain_segment`): triangular, the trapezoid in strain and the
+segment that can reach a turn shortened and slowed to end on it; sinusoidal, eps_a = eps0 + amp
+sin(2 pi t / T), T = 2 pi amp / rate (the sine's peak speed is the triangular top speed), every
+segment ending on the sine. Each wall takes a segment's first step at the velocity in force before it
+(measured), which :func:`wall_commands` compensates under strain control, so the turns land on +-amp
+and the area holds to round-off. The double amplitude is imposed: ``cyclic.strain_da_limit`` is not
+checked (a scene with 2 amp >= it is refused), ``cyclic.csr`` is unused and the q amplitude of each
+cycle is recorded.
 
 Equivalent pore pressure: du = p'0 - p' with p' = (sigma1 + sigma3) / 2 (2D) or (sigma1 + sigma2 +
 sigma3) / 3 (3D); r_u = du / p'0. The run stops at liquefaction, r_u >= ``cyclic.ru_limit`` or a
-double-amplitude axial strain within one cycle >= ``cyclic.strain_da_limit``, and records N_L = the
+double-amplitude axial strain within one cycle >= ``cyclic.strain_da_limit`` (stress control), and records N_L = the
 half-cycles begun when the criterion was met, over 2 (0.5 in the first compression, 1 in the first
 extension, ...). Without liquefaction it stops after ``cyclic.max_cycles`` cycles (N_L: none, NaN).
 
@@ -604,9 +617,10 @@ def summarise(run_dir: Path, scene, results, finished: bool) -> dict[str, Any]:
                "worst_sample_eps_vol": eps_vol, "finished": int(finished)}
     if cy.control == "strain":  # no q_cyc: the landing of the turns on +-amp, and the q amplitude per cycle
         q_amp = 0.5 * (table["q_max_Pa"] - table["q_min_Pa"])
-        summary.update(csr=float("nan"), q_cyc_Pa=float("nan"), turn_overshoot=float("nan"), strain_amplitude=cy.strain_amplitude,
-                       turn_strain_error=float(attrs.get("turn_strain_error", np.nan)), q_amplitude_first_Pa=float(q_amp.iloc[0]),
-                       q_amplitude_last_Pa=float(q_amp.iloc[-1]))
+        summary.update(csr=float("nan"), q_cyc_Pa=float("nan"), turn_overshoot=float("nan"),
+                       strain_amplitude=cy.strain_amplitude,
+                       turn_strain_error=float(attrs.get("turn_strain_error", np.nan)),
+                       q_amplitude_first_Pa=float(q_amp.iloc[0]), q_amplitude_last_Pa=float(q_amp.iloc[-1]))
     summary.update(control=cy.control, waveform=cy.waveform)
     results.set_attrs(summary, group="summary")
     return summary
