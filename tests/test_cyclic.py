@@ -239,3 +239,24 @@ def test_the_sinusoidal_stress_speed_makes_a_linear_cell_s_q_a_sine_in_time():
         worst[waveform] = (dev, t)
     assert worst["sinusoidal"][0] < 1e-3 and abs(worst["sinusoidal"][1] - math.asin(0.98)) < 1e-3
     assert worst["triangular"][0] > 0.05
+
+
+def test_a_cycle_row_after_a_resume_that_cut_the_table_to_nothing_gets_its_header(tmp_path):
+    """A checkpoint taken before the first cycle ended records 0 bytes of cyclic.csv (:func:`csv_bytes`);
+    the resume cuts the file to an empty one, and the next row must bring the header back (it did not:
+    the resumed run then failed to read its own table)."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    appended = []
+    chem = SimpleNamespace(state_columns=dict, acceleration=1.0)
+    results = SimpleNamespace(append=lambda table, rows: appended.append(table), flush=lambda: None)
+    session = SimpleNamespace(chem=chem, results=results, run_dir=tmp_path, n_grains=150)
+    st = SimpleNamespace(half_cycles=2, time_mech=1e-3, cycle=cyclic._new_cycle())
+    now = {"p": 1e5, "ru": 0.1, "sigma1": 1.1e5, "s_lat": 0.9e5}
+    (tmp_path / cyclic.CSV).write_bytes(b"")  # what the resume left
+    for _ in range(2):
+        cyclic._write_cycle(session, st, now, {"step": 100, "contacts": 300}, complete=True)
+    table = pd.read_csv(tmp_path / cyclic.CSV)
+    assert list(table.columns) == list(cyclic.COLUMNS) and len(table) == 2 and appended == [cyclic.TABLE] * 2

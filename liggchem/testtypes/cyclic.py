@@ -289,7 +289,8 @@ def _write_cycle(s: Session, st: CyclicState, now: dict[str, float], values: dic
            "mean_phi": float(chem.get("mean_phi", 0.0)), "bonds_intact": float(chem.get("bonds_intact", 0.0))}
     table = pd.DataFrame([row], columns=list(COLUMNS))
     path = s.run_dir / CSV
-    table.to_csv(path, mode="a", header=not path.exists(), index=False, float_format="%.10g")
+    header = not path.exists() or path.stat().st_size == 0  # a resume cuts a file of no row to 0 bytes
+    table.to_csv(path, mode="a", header=header, index=False, float_format="%.10g")
     s.results.append(TABLE, table)
     s.results.flush()
 
