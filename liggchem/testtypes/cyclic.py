@@ -750,11 +750,15 @@ class CyclicStage(Stage):
             ax = fig2.subplots()
             ax.plot(table["cycle"], table["r_u"], "o-", ms=3, label="r_u at the cycle's end")
             ax.plot(table["cycle"], table["r_u_max"], "s--", ms=3, label="largest r_u in the cycle")
-            ax.plot(table["cycle"], table["eps_a_da"] / cy.strain_da_limit, "^:", ms=3,
-                    label="DA / strain_da_limit")
+            if cy.control == "strain":  # the double amplitude is imposed: the q it takes, cycle by cycle
+                q_amp = 0.5 * (table["q_max_Pa"] - table["q_min_Pa"])
+                ax.plot(table["cycle"], q_amp / q_amp.iloc[0], "^:", ms=3, label="q amplitude / first cycle's")
+            else:
+                ax.plot(table["cycle"], table["eps_a_da"] / cy.strain_da_limit, "^:", ms=3,
+                        label="DA / strain_da_limit")
             ax.axhline(cy.ru_limit, color="0.5", lw=0.8)
             ax.set_xlabel("cycle")
-            ax.set_ylabel("r_u, DA / limit")
+            ax.set_ylabel("r_u, q amplitude (relative)" if cy.control == "strain" else "r_u, DA / limit")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
             ax.set_title(title, fontsize=9)
