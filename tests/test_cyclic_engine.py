@@ -1,8 +1,9 @@
 """The cyclic constant-volume test in real LIGGGHTS on 150-grain cells (200 in 3D; docs/cyclic.md): the area (2D)
 or volume (3D) held, r_u rising cycle by cycle to liquefaction in a loose untreated cell and N_L
 recorded, the extremes of CSR (tiny: max_cycles, N_L none; beyond the static strength: liquefied in
-the first half-cycle), MICP-cemented against uncemented at the same CSR, dissolution raising r_u, and
-the command line.
+the first half-cycle), MICP-cemented against uncemented at the same CSR, dissolution raising r_u, the
+command line, and the other loading modes: strain control (2D triangular, 3D sinusoidal) and the
+sinusoidal stress waveform.
 
 The loose cells here load at cyclic.inertial_number = 1e-3, the bound of the field, to keep the module
 short: their wall stresses fluctuate by about +-10 % of p', so the turns overshoot q_cyc by up to
