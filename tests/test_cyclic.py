@@ -117,6 +117,12 @@ def test_a_strain_amplitude_that_would_meet_the_strain_criterion_is_refused_befo
     text = str(err.value)
     assert "cyclic.strain_amplitude" in text and "< cyclic.strain_da_limit / 2 = 0.02" in text and "\n" not in text
     assert lc.Scene.load("default", set={**bad, "cyclic.control": "stress"}).test_params.strain_amplitude == 0.02
+    # an amplitude the platens cross in a few steps at the top speed (the built-in cell: 4.7e-6 a step at
+    # inertial number 1e-3): refused, and allowed at a lower inertial number
+    small = {**BASE, "cyclic.control": "strain", "cyclic.strain_amplitude": 5e-5, "cyclic.inertial_number": 1e-3}
+    with pytest.raises(lc.SceneError, match=r"cyclic.strain_amplitude.*>= 0.000118.*cyclic.inertial_number"):
+        lc.Scene.load("default", set=small)
+    assert lc.Scene.load("default", set={**small, "cyclic.inertial_number": 1e-4}).test_params.control == "strain"
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "never"
     done = subprocess.run([sys.executable, "-m", "liggchem", "run", "default", "--out", str(out), "--quiet",

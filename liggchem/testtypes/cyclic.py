@@ -89,6 +89,11 @@ sigma3, coordination: at its end; area_deviation: the largest |A/A0 - 1| (|V/V0 
 segment ends; mean_xi, mean_phi, bonds_intact: the chemistry state at its end (0 without chemistry)."""
 OVERSHOOT_WARN = 0.2
 """A run whose turns overshoot q_cyc by more than this (relative) says so."""
+MIN_QUARTER_STEPS = 25
+"""Strain control: a quarter cycle (amp at the top speed) of at least this many steps (else refused),
+so that the sine's segments are at least 2 steps (int(25 * 2 pi / 64) = 2; each wall's first step in a
+segment is the velocity in force: :func:`wall_commands`) and the triangular turns' slowing spans more
+than a step or two."""
 SINE_PHASE_STEP = 2.0 * math.pi / 64
 """The sinusoidal strain waveform's largest phase advance in one control segment (64 segments a cycle at
 least): the platens' speed then changes from segment to segment by at most 2 pi / 64 ~ 0.1 of its peak,
@@ -110,7 +115,8 @@ class Cyclic(Section):
                                                  "start)")
     strain_amplitude: float = Field(1e-3, ge=1e-6, le=0.05, description="single-amplitude axial strain of "
                                     "cyclic.control = 'strain', from the axial strain at the start of the stage "
-                                    "(must be below cyclic.strain_da_limit / 2; unused under stress control)")
+                                    "(below cyclic.strain_da_limit / 2, and at least a quarter cycle of 25 steps at the top "
+                                    "speed; unused under stress control)")
     waveform: Literal["triangular", "sinusoidal"] = Field("triangular", description="the platens' motion in time "
                                                           "between turns: triangular (constant speed, slowed "
                                                           "turns: cyclic.ramp) or sinusoidal (strain: the "
@@ -648,6 +654,14 @@ class CyclicStage(Stage):
                              f"a number < cyclic.strain_da_limit / 2 = {cy.strain_da_limit / 2:g} with cyclic.control = "
                              "'strain' (its double amplitude is imposed: the strain criterion would be met by "
                              "construction)")
+        if cy.control == "strain":
+            derived = test.derive(scene)
+            per_step = derived.strain_rate * cy.inertial_number / scene.shear.inertial_number * derived.timestep
+            if cy.strain_amplitude < MIN_QUARTER_STEPS * per_step:
+                raise SceneError("cyclic.strain_amplitude", cy.strain_amplitude,
+                                 f"a number >= {MIN_QUARTER_STEPS * per_step:.3g} at cyclic.inertial_number = "
+                                 f"{cy.inertial_number:g} in this cell (a quarter cycle of at least "
+                                 f"{MIN_QUARTER_STEPS} steps at the top speed), or a lower cyclic.inertial_number")
         if scene.output.checkpoint_strain > 0:
             raise SceneError("output.checkpoint_strain", scene.output.checkpoint_strain,
                              f"0 with cell.test = '{test.name}' (the cyclic stage checkpoints every "
