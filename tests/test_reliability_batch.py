@@ -30,6 +30,7 @@ def stop(signum, frame):
     sys.exit(128 + signum)
 signal.signal(signal.SIGTERM, stop)
 signal.signal(signal.SIGHUP, stop)
+(out.parent / (out.name + ".ready")).write_text("")
 if what == "fail":
     print("liggchem: error: LIGGGHTS failed in shear chunk 2: Lost atoms", file=sys.stderr)
     sys.exit(3)
@@ -50,6 +51,21 @@ def fake(monkeypatch, tmp_path):
     return lambda *whats: [Task(f"point {k}", w, tmp_path / f"p{k}") for k, w in enumerate(whats)]
 
 
+def signal_when_ready(tasks, signum, timeout: float = 30.0) -> threading.Thread:
+    """Send ``signum`` to this process once every task of ``tasks`` has its handlers set (its ``.ready``
+    file; a fixed delay loses the race on a loaded machine, where a child's start-up takes longer)."""
+    def go():
+        end = time.monotonic() + timeout
+        ready = [task.run_dir.with_name(task.run_dir.name + ".ready") for task in tasks]
+        while not all(r.exists() for r in ready) and time.monotonic() < end:
+            time.sleep(0.02)
+        os.kill(os.getpid(), signum)
+
+    thread = threading.Thread(target=go, daemon=True)
+    thread.start()
+    return thread
+
+
 def test_a_failed_run_is_reported_and_the_others_run(fake):
     log = io.StringIO()
     tasks = fake("ok", "fail", "ok", "done")
@@ -68,8 +84,7 @@ def test_a_failed_run_is_reported_and_the_others_run(fake):
 def test_a_signal_to_the_batch_reaches_every_running_run(fake, signum):
     log = io.StringIO()
     tasks = fake("slow", "slow", "ok", "ok")
-    timer = threading.Timer(0.8, os.kill, (os.getpid(), signum))
-    timer.start()
+    signal_when_ready(tasks[:2], signum)
     t0 = time.monotonic()
     with pytest.raises(signals.Terminated) as info:
         with signals.termination_as_interrupt():
@@ -89,7 +104,7 @@ def test_waves_go_on_after_a_failure_and_stop_on_a_signal(fake):
         batch.run_in_waves(tasks, ["a", "a", "b"], jobs=1, log=None)
     assert sorted(o.state for o in info.value.outcomes) == ["failed", "finished", "finished"]
     tasks = fake("slow", "ok", "ok")
-    threading.Timer(0.8, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    signal_when_ready(tasks[:1], signal.SIGTERM)
     with pytest.raises(signals.Terminated) as info:
         with signals.termination_as_interrupt():
             batch.run_in_waves(tasks, ["a", "a", "b"], jobs=1, log=None)
