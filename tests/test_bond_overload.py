@@ -109,7 +109,8 @@ def test_lookahead_breaks_bonds_closer_to_their_strength_than_planned_chunks(tmp
     over, chunks = {}, {}
     for look in (0, 0.5):
         out = tmp_path / f"look{look}"
-        lc.run(lc.Scene.load("micp_treated_dense", set=[*CELL, f"micp.check_lookahead={look}"]), out,
+        lc.run(lc.Scene.load("micp_treated_dense", set=[*CELL, f"micp.check_lookahead={look}",
+                                                        "micp.bond_watch=false"]), out,
                stage1_cache=stage1_store)
         with h5py.File(out / "results.h5", "r") as f:
             ratio = f["chemistry/bonds/break_load_ratio"][()]

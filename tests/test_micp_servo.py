@@ -78,7 +78,9 @@ def test_raised_integral_gain_changes_nothing_before_the_first_break_and_holds_s
 
     runs = {}
     for factor in (1, 40):
-        scene = lc.Scene.load("micp_treated_dense", set=[*CELL, f"micp.servo_integral_factor={factor}"])
+        # the lookahead's chunks (no bond watch): both runs end their chunks at planned steps
+        scene = lc.Scene.load("micp_treated_dense", set=[*CELL, f"micp.servo_integral_factor={factor}",
+                                                        "micp.bond_watch=false"])
         lc.run(scene, tmp_path / f"f{factor}", stage1_cache=stage1_store)  # both from one stored state
         runs[factor] = macro.read_macro_csv(tmp_path / f"f{factor}" / "macro.csv")
     plain, raised = runs[1], runs[40]

@@ -51,7 +51,8 @@ LOW_STRESS = ["consolidation.stress=1e5", "shear.confining_stress=1e5", "consoli
 MICP = (small_scene_overrides(n=150, strain=0.008) + LOW_STRESS
         + ["shear.chunk_steps=400", "output.checkpoint_every=2", 'chemistry.model="micp"',
            "micp.chemical_duration=0", "micp.settle_steps=500", 'micp.preset="paper"', "micp.tensile_strength=2e5",
-           "micp.shear_strength=2e5"])
+           "micp.shear_strength=2e5", "micp.bond_watch=false"])
+"""MICP on 1 and 2 ranks with the same chunks: without the bond watch ('auto' runs it on one rank only)."""
 CASES = {"calcite": BASE + SCENES["calcite"], "micp": MICP}
 
 

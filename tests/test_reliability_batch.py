@@ -54,9 +54,12 @@ def fake(monkeypatch, tmp_path):
 def signal_when_ready(tasks, signum, timeout: float = 30.0) -> threading.Thread:
     """Send ``signum`` to this process once every task of ``tasks`` has its handlers set (its ``.ready``
     file; a fixed delay loses the race on a loaded machine, where a child's start-up takes longer)."""
+    ready = [task.run_dir.with_name(task.run_dir.name + ".ready") for task in tasks]
+    for r in ready:  # an earlier batch's runs in the same directories (run_in_waves twice)
+        r.unlink(missing_ok=True)
+
     def go():
         end = time.monotonic() + timeout
-        ready = [task.run_dir.with_name(task.run_dir.name + ".ready") for task in tasks]
         while not all(r.exists() for r in ready) and time.monotonic() < end:
             time.sleep(0.02)
         os.kill(os.getpid(), signum)

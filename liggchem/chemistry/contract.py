@@ -351,9 +351,10 @@ class Chemistry:
 
     # -- bonds checked inside the engine (optional; the MICP model's micp.bond_watch) --------------
 
-    def bond_watch(self) -> BondWatchRequest | None:
+    def bond_watch(self, ctx: ShearContext) -> BondWatchRequest | None:
         """The bonds whose tension the engine checks during the next shear chunk, or None (the
-        chunk runs to its planned end). With a request the chunk ends in the step a watched bond
+        chunk runs to its planned end); ``ctx`` says whether the stage runs the watch and on how many
+        MPI ranks (:attr:`ShearContext.watch`, :attr:`ShearContext.ranks`). With a request the chunk ends in the step a watched bond
         passes its critical length (or a guarded one its guard length); the model is then told which
         (:meth:`watch_hit`) and :meth:`after_chunk` runs at that step, where it breaks them."""
         return None

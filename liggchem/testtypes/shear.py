@@ -288,22 +288,24 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
         state = model_state(s.chem)
         events = [(offset, intentmod.translate(intents))
                   for offset, intents in s.chem.within_chunk(step, steps)]
-        watch = engine_watch(s.chem) if seed is None else None
-        if watch is not None:  # the chunk ends early, in the step a watched bond fails
-            ran = run_watched_chunk(s, steps, st.setup, events, label, watch)
-            if ran < steps:
-                steps, capped = ran, True  # adaptive coupling plans on as after a capped chunk
-                label = f"{label.rsplit('(', 1)[0]}(steps {step}-{step + steps}, a bond failed)"
-        elif seed is not None:  # the first steps after a restart re-seed the lateral servos' integral
+        watch = engine_watch(s)
+        k = 0
+        if seed is not None:  # the first steps after a restart re-seed the lateral servos' integral
             k = min(SEED_STEPS, steps)
             engine.batch([*servo_seed_targets(seed, k), *ops.run(k), *servo_seed_targets(seed, 0)], chunk=label)
             # a model's changes due within the re-seeding go at its end
             setup = any([send(s, c, label) for o, c in events if o <= k])
-            if steps > k:
-                run_chunk(s, steps - k, setup, [(o - k, c) for o, c in events if o > k], label)
+            events = [(o - k, c) for o, c in events if o > k]
             seed = None
         else:
-            run_chunk(s, steps, st.setup, events, label)
+            setup = st.setup
+        if steps > k and watch is not None:  # the chunk ends early, in the step a watched bond fails
+            ran = k + run_watched_chunk(s, steps - k, setup, events, label, watch, begin=k)
+            if ran < steps:
+                steps, capped = ran, True  # adaptive coupling plans on as after a capped chunk
+                label = f"{label.rsplit('(', 1)[0]}(steps {step}-{step + steps}, a bond failed)"
+        elif steps > k:
+            run_chunk(s, steps - k, setup, events, label)
         step += steps
         request = s.chem.data_request()
         end_commands = chunkdata.dump_commands(request, s.contact_keywords) + snapshot_commands(
@@ -369,12 +371,12 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
 
 
 
-def engine_watch(chem) -> BondWatch | None:
-    """The bonds a model asks the engine to watch during the next chunk
+def engine_watch(s: Session) -> BondWatch | None:
+    """The bonds the session's model asks the engine to watch during the next chunk
     (:meth:`liggchem.chemistry.contract.Chemistry.bond_watch`), or None."""
     from liggchem.liggghts import bondwatch  # jinja2
 
-    request = chem.bond_watch()
+    request = s.chem.bond_watch(s.ctx)
     if request is None:
         return None
     return bondwatch.BondWatch.of_bonds(request.id1, request.id2, request.r0, request.k_harmonic, request.capacity,
@@ -384,16 +386,17 @@ def engine_watch(chem) -> BondWatch | None:
 
 
 def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[int, intentmod.Commands]],
-                      label: str, watch: BondWatch) -> int:
+                      label: str, watch: BondWatch, begin: int = 0) -> int:
     """Like :func:`~liggchem.pipeline.stages.run_chunk`, each segment run as the engine-side bond
     watch (docs/bondwatch.md): the chunk ends at the step a watched bond passes its critical length.
     Returns the steps run (``steps`` when no bond failed); on a failure the model is told which bonds
     (``watch_hit``) and the chunk's usual end-of-chunk check at that step breaks them. A segment due
-    a set-up runs its first step as a full run (the loop's segments are ``pre no``)."""
+    a set-up runs its first step as a full run (the loop's segments are ``pre no``). ``begin``: steps
+    of the chunk already run (the servo's re-seeding after a resume)."""
     from liggchem.liggghts import bondwatch  # jinja2
     from liggchem.pipeline.stages import send  # the run machinery: h5py, pandas
 
-    engine, start = s.engine, s.state.step
+    engine, start = s.engine, s.state.step + begin
     loop = s.run_dir / bondwatch.LOOP_FILE
     if not loop.exists():  # written once per run directory; the loop keeps no state of its own
         loop.write_text(bondwatch.loop_text())

@@ -103,13 +103,17 @@ Bonds
   bond table is rewritten only when growth or breakage changed it. L = 0 is the behaviour before
   (chunks as the coupling plans them, growth sent every chunk). Measured in
   ``benchmarks/bond_overload.py`` (docs/micp.md, "Overload at break").
-- **Bond watch** (``micp.bond_watch``, docs/bondwatch.md): the tension of the bonds at load ratio >=
-  ``micp.watch_from`` at the last check (and, with ``micp.watch_neighbours`` h > 0, of every bond
-  within h bond hops of one broken at the last check or still releasing) is checked inside the
-  engine (:meth:`CementChemistry.bond_watch`, a :class:`BondWatchRequest`): a harmonic bond fails in
-  tension at the length r0 + sigma_t A_b / (2 K), which the engine compares every
-  ``micp.watch_every`` steps, and every step once a bond is past ``micp.watch_near`` of its failure
-  stretch. The test type's chunk loop ends the chunk in the step one passes it and tells the model
+- **Bond watch** (``micp.bond_watch``, docs/bondwatch.md; 'auto', the default: on in the shear stage
+  on one MPI rank): the tension of the bonds at load ratio >= ``micp.watch_from`` at the last check
+  (and, with ``micp.watch_neighbours`` h > 0, of every bond within h bond hops of one broken at the
+  last check or still releasing) is checked inside the engine (:meth:`CementChemistry.bond_watch`, a
+  :class:`~liggchem.chemistry.contract.BondWatchRequest`): a harmonic bond fails in tension at the
+  length r0 + sigma_t A_b / (2 K). The engine tests every ``micp.watch_every`` steps which watched
+  bonds are past ``micp.watch_near`` of their failure stretch, now or extrapolated at their present
+  stretch rate over ``micp.watch_lead`` check intervals, and tests those every step for failure; the
+  other intact bonds are guarded (``micp.watch_guard``: the chunk ends when one passes that fraction
+  of its strength, tested every ``micp.watch_guard_every`` steps with the same extrapolation). The
+  test type's chunk loop ends the chunk in the step a bond passes its strength and tells the model
   which (:meth:`CementChemistry.watch_hit`); the check at that step breaks them (tensile, whatever
   the snapshot's sixth digit: WATCH_BREAK_TOLERANCE) and the chunk loop goes on from there. The
   lookahead then paces only the bonds not watched and the watched bonds' shear
@@ -612,8 +616,11 @@ class CementChemistry(Chemistry):
             grains = np.union1d(self.pairs.i[found], self.pairs.j[found])
         return found & ~of
 
-    def bond_watch(self) -> BondWatchRequest | None:
-        """What the engine watches during the next chunk (:class:`BondWatchRequest`), or None."""
+    def bond_watch(self, ctx: ShearContext | None = None) -> BondWatchRequest | None:
+        """What the engine watches during the next chunk (:class:`BondWatchRequest`), or None; ``ctx``
+        (the stage and its ranks) resolves ``micp.bond_watch`` (without: as at the last call)."""
+        if ctx is not None:
+            self._resolve_watch(ctx)
         watched = self.watched()
         idx = np.flatnonzero(watched)
         capacity = self.tensile_strength * bondmod.bond_area(self.radius, self.thickness, self.section)
