@@ -46,11 +46,11 @@ def test_watch_near_length_and_validation():
 
 def test_count_expressions_by_atom_id_and_dimension():
     w = bw.BondWatch([5, 1], [9, 2], [2.0, 3.0], [1.0, 1.5], dims=2)
-    assert bw.count_expression(w, w.r_crit) == "((x[9]-x[5])^2+(y[9]-y[5])^2>4)+((x[2]-x[1])^2+(y[2]-y[1])^2>9)"
+    assert bw.count_expression(w, w.r_crit) == "((x[9]-x[5])^2+(y[9]-y[5])^2>4.0)+((x[2]-x[1])^2+(y[2]-y[1])^2>9.0)"
     w3 = bw.BondWatch([5], [9], [2.0], [1.0], dims=3)
     assert "(z[9]-z[5])^2" in bw.count_expression(w3, w3.r_near)
     assert bw.count_expression(bw.BondWatch([], [], [], []), []) == "0"
-    # squared lengths to 17 digits: the engine compares against the exact float
+    # squared lengths as their shortest round-trip repr: the engine compares against the exact float
     r = 1.0e-3 + 1.234567890123e-6
     assert repr(r * r) in bw.count_expression(bw.BondWatch([1], [2], [r], [r]), [r])
     near, hit, nsub = bw.commands(w, 100)[:3]  # no bond near yet: near sums every bond, hit none
@@ -58,8 +58,8 @@ def test_count_expressions_by_atom_id_and_dimension():
     assert hit.split()[1] == f"{bw.PREFIX}hit" and hit.endswith('"0"') and nsub.split()[-1] == "0"
     # the second bond near: its critical test in hit, its near test out of near
     near, hit, nsub = bw.commands(w, 100, near=np.array([False, True]))[:3]
-    assert "y[2]-y[1]" not in near and "y[9]-y[5])^2>1)" in near
-    assert hit.endswith('"((x[2]-x[1])^2+(y[2]-y[1])^2>9)"') and nsub.split()[-1] == "1"
+    assert "y[2]-y[1]" not in near and "y[9]-y[5])^2>1.0)" in near
+    assert hit.endswith('"((x[2]-x[1])^2+(y[2]-y[1])^2>9.0)"') and nsub.split()[-1] == "1"
 
 
 def test_python_criterion_matches_the_loop_formula():

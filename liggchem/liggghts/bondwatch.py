@@ -54,7 +54,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import jinja2
 import numpy as np
@@ -228,12 +228,23 @@ def select(load_ratio, intact, watch_from: float) -> np.ndarray:
     return np.flatnonzero(np.asarray(intact, dtype=bool) & (ratio >= watch_from))
 
 
-def _term(i: int, j: int, r2: float, dims: int, lead: float = 0.0) -> str:
+@lru_cache(maxsize=1 << 16)
+def _parts(i: int, j: int, dims: int, lead: float) -> tuple[str, str, str]:
+    """The text of a bond's test around its squared length: (before, between, after). A chunk sends
+    the tests of thousands of bonds whose ids and lead do not change from chunk to chunk."""
     d = "+".join(f"({c}[{j}]-{c}[{i}])^2" for c in "xyz"[:dims])
     if not lead:
-        return f"({d}>{r2:.17g})"
-    ahead = "+".join(f"({c}[{j}]-{c}[{i}]+{lead:.17g}*(v{c}[{j}]-v{c}[{i}]))^2" for c in "xyz"[:dims])
-    return f"(({d}>{r2:.17g})+({ahead}>{r2:.17g})>0)"
+        return f"({d}>", ")", ""
+    ahead = "+".join(f"({c}[{j}]-{c}[{i}]+{lead!r}*(v{c}[{j}]-v{c}[{i}]))^2" for c in "xyz"[:dims])
+    return f"(({d}>", f")+({ahead}>", ")>0)"
+
+
+def _term(i: int, j: int, r2: float, dims: int, lead: float = 0.0) -> str:
+    """``d^2 > r2`` for bond (i, j) now, or (``lead`` > 0 s) now or after ``lead`` at its ends' present
+    velocities; squared lengths as Python's shortest round-trip repr (the engine reads the same double)."""
+    before, between, after = _parts(i, j, dims, float(lead))
+    r = repr(float(r2))
+    return before + r + between + (r + after if after else "")
 
 
 def _terms(id1, id2, lengths, dims: int, lead: float = 0.0) -> list[str]:
@@ -327,6 +338,7 @@ LENGTHS = "LIGGCHEM_BONDWATCH_D2"
 """Printed by :func:`lengths_command`: d^2 of every watched, then every guarded bond (m^2)."""
 
 
+@lru_cache(maxsize=1 << 16)
 def _d2(i: int, j: int, dims: int) -> str:
     return "$(" + "+".join(f"({c}[{j}]-{c}[{i}])^2" for c in "xyz"[:dims]) + ")"
 
