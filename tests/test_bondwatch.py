@@ -192,7 +192,7 @@ def watch_run(eng: Engine, watch, end: int, extra=()) -> tuple:
         lines.extend(out)
         return out
 
-    out, _ = bw.run(batch, watch, end)
+    out, _, _ = bw.run(batch, watch, end)
     return out, lines
 
 
@@ -269,11 +269,23 @@ def test_a_lead_checks_a_fast_bond_before_it_reaches_its_near_or_guard_length(tm
         guard = bw.BondWatch.of_bonds([], [], [], [], [], every=10, guard_every=50, guarded=guarded, timestep=DT)
         near, left_at = None, None
         for end in range(30, 3000, 30):
-            out, near = bw.run(eng.batch, guard, end, near=near, fresh=near is None)
+            out, near, _ = bw.run(eng.batch, guard, end, near=near, fresh=near is None)
             if out.guarded:
                 left_at = out.step
                 break
         assert left_at is not None and 1001 <= left_at <= 1001 + 60  # 0.5 x 1e-5 m passed at step 1001
+        eng.close()
+        # a guarded bond the watch may promote (its bond index known): watched from its guard on, the loop
+        # goes on and leaves in the step it fails, as for a bond watched from the start
+        (tmp_path / "promote").mkdir()
+        eng = start(tmp_path / "promote", deck, data_file([[-0.5e-3, 0], [0.5e-3, 0]], [[0, 0], [0, 0]], [(1, 2)]))
+        both = bw.BondWatch.of_bonds([], [], [], [], [], near=0.9, every=10, guard_every=50, guarded=guarded,
+                                     guard_bond=[7])
+        out, lines = watch_run(eng, both, 5000)
+        assert out.hit and out.step == 2001 == last_thermo(lines)[0]
+        got = bw.parse_lengths(eng.batch([bw.lengths_command(both)]), both, exit=out)
+        assert got.past.size == 0 and got.past_guarded.tolist() == [True]
+        assert both.guard_bond[got.past_guarded].tolist() == [7]
         eng.close()
         (tmp_path / "lead").mkdir()
         eng = start(tmp_path / "lead", deck, data_file([[-0.5e-3, 0], [0.5e-3, 0]], [[0, 0], [0, 0]], [(1, 2)]))

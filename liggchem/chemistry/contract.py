@@ -257,6 +257,9 @@ class BondWatchRequest:
         every ``guard_every`` steps (``micp.watch_guard_every``; 0: with every check of the watched bonds).
     lead_steps, timestep : ``micp.watch_lead`` and the engine's time step (s): the near and guard tests
         extrapolate each bond's length over lead_steps times the steps to their next evaluation.
+    guard_bond : the model's bond index of each guarded bond: a guarded bond past its guard is then
+        watched from there on within the chunk (None: a guard ends the chunk, and the check there
+        selects it).
     """
 
     bond: np.ndarray
@@ -272,6 +275,7 @@ class BondWatchRequest:
     guard_every: int = 0
     lead_steps: float = 0.0
     timestep: float = 0.0
+    guard_bond: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

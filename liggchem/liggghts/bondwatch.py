@@ -106,6 +106,9 @@ class BondWatch:
         further apart than its near (guard) length. 0: the length now only. A bond whose stretch rises
         fast is then checked every step *before* it passes its near length, instead of up to ``every``
         steps after (a fracture loads a bond by several % of its strength per step).
+    guard_r_crit, guard_r_near, guard_bond : the guarded bonds' critical and near lengths and the
+        co-driver's bond indices (None: a guard ends the loop). With them a guarded bond past its
+        guard length is watched from there on (:func:`run` promotes it and goes on at the same step).
     """
 
     id1: np.ndarray
@@ -122,6 +125,9 @@ class BondWatch:
     guard_every: int = 0
     lead: float = 0.0
     guard_lead: float = 0.0
+    guard_r_crit: np.ndarray | None = None
+    guard_r_near: np.ndarray | None = None
+    guard_bond: np.ndarray | None = None
 
     def __post_init__(self):
         n = np.asarray(self.id1).size
@@ -162,31 +168,72 @@ class BondWatch:
         return _terms(self.id1, self.id2, self.r_crit, self.dims)
 
     @cached_property
-    def guard_definition(self) -> str:
-        """The ``guard`` variable (built once: a chunk sends it to every loop it runs)."""
-        terms = _terms(self.guard_id1, self.guard_id2, self.r_guard, self.dims, self.guard_lead)
+    def guard_terms(self) -> list[str]:
+        """Each guarded bond's guard test (with the guards' lead)."""
+        return _terms(self.guard_id1, self.guard_id2, self.r_guard, self.dims, self.guard_lead)
+
+    @property
+    def n_guarded(self) -> int:
+        return int(np.asarray(self.guard_id1).size)
+
+    @property
+    def promotes(self) -> bool:
+        """A guarded bond past its guard is watched from there on (its critical length is known)."""
+        return self.guard_r_crit is not None and self.n_guarded > 0
+
+    def guard_definition(self, promoted: np.ndarray | None = None) -> str:
+        """The ``guard`` variable over the guarded bonds not ``promoted`` (watched since)."""
+        terms = self.guard_terms if promoted is None else [t for t, m in zip(self.guard_terms, promoted) if not m]
         return f'variable        {PREFIX}guard equal "{"+".join(terms) or "0"}"'
 
-    def definitions(self, near: np.ndarray | None = None) -> tuple[str, ...]:
-        """The ``near``, ``hit`` and ``nsub`` variables for the bonds ``near`` marks as near (none by
-        default): ``near`` sums the others' near tests, ``hit`` the near bonds' critical tests."""
-        near = np.zeros(self.n, dtype=bool) if near is None else np.asarray(near, dtype=bool)
-        rest = "+".join(t for t, m in zip(self.near_terms, near) if not m) or "0"
-        hit = "+".join(t for t, m in zip(self.hit_terms, near) if m) or "0"
+    def _near_term(self, b: int) -> str:
+        if b < self.n:
+            return self.near_terms[b]
+        k = b - self.n
+        return _term(int(self.guard_id1[k]), int(self.guard_id2[k]), float(self.guard_r_near[k]) ** 2, self.dims,
+                     self.lead)
+
+    def _hit_term(self, b: int) -> str:
+        if b < self.n:
+            return self.hit_terms[b]
+        k = b - self.n
+        return _term(int(self.guard_id1[k]), int(self.guard_id2[k]), float(self.guard_r_crit[k]) ** 2, self.dims)
+
+    def rest(self, near: np.ndarray, promoted: np.ndarray | None) -> np.ndarray:
+        """Indices (watched, then guarded bonds) of the bonds watched and not near: what ``near`` sums."""
+        watched = np.ones(self.n + self.n_guarded, dtype=bool)
+        watched[self.n:] = False if promoted is None else np.asarray(promoted, dtype=bool)
+        near = np.asarray(near, dtype=bool)
+        if near.size == self.n:
+            near = np.concatenate([near, np.zeros(self.n_guarded, dtype=bool)])
+        return np.flatnonzero(watched & ~near)
+
+    def definitions(self, near: np.ndarray | None = None, promoted: np.ndarray | None = None) -> tuple[str, ...]:
+        """The ``near``, ``hit`` and ``nsub`` variables. ``near`` marks the bonds near failure, over the
+        watched then the guarded bonds (none by default); ``promoted`` the guarded bonds watched since
+        they passed their guard: the ``near`` formula sums the near tests of the watched and promoted
+        bonds not near, ``hit`` the near bonds' critical tests."""
+        size = self.n + self.n_guarded
+        near = np.zeros(size, dtype=bool) if near is None else np.asarray(near, dtype=bool)
+        if near.size == self.n:  # watched bonds only
+            near = np.concatenate([near, np.zeros(self.n_guarded, dtype=bool)])
+        rest = "+".join(self._near_term(int(b)) for b in self.rest(near, promoted)) or "0"
+        hit = "+".join(self._hit_term(int(b)) for b in np.flatnonzero(near)) or "0"
         return (f'variable        {PREFIX}near equal "{rest}"', f'variable        {PREFIX}hit equal "{hit}"',
                 f"variable        {PREFIX}nsub equal {int(near.sum())}")
 
     @classmethod
     def of_bonds(cls, id1, id2, r0, k_harmonic, capacity, near: float = 0.9, every: int = 10, dims: int = 2,
                  bond=None, guarded=None, fine_every: int = 1, guard_every: int = 0, lead_steps: float = 0.0,
-                 timestep: float = 0.0) -> "BondWatch":
+                 timestep: float = 0.0, guard_bond=None) -> "BondWatch":
         """Watch harmonic bonds of rest length ``r0``, coefficient ``K`` and tensile capacity (N).
 
         ``guarded``: optional ``(id1, id2, r0, k_harmonic, capacity, fraction)`` of bonds that are
         only guarded: the loop leaves when one's tension passes ``fraction`` of its capacity.
         ``lead_steps`` > 0 (with the engine's ``timestep``, s): the near and guard tests extrapolate
         the bonds' lengths over ``lead_steps`` times the steps to their next evaluation (``every``,
-        and ``max(guard_every, every)`` for the guards)."""
+        and ``max(guard_every, every)`` for the guards). ``guard_bond`` (the guarded bonds' indices):
+        a guarded bond past its guard is watched from there on instead of ending the loop."""
         if not (math.isfinite(lead_steps) and lead_steps >= 0):
             raise InputError("lead_steps", lead_steps, "a number >= 0 of check intervals (0: no extrapolation)")
         if lead_steps > 0 and not (math.isfinite(timestep) and timestep > 0):
@@ -197,17 +244,23 @@ class BondWatch:
         crit = critical_length(r0, k_harmonic, capacity)
         g1 = g2 = np.zeros(0, dtype=np.int64)
         rg = np.zeros(0)
+        g_crit = g_near = None
         if guarded is not None:
             g1, g2, gr0, gk, gcap, fraction = guarded
             if not (0.0 < fraction <= 1.0):
                 raise InputError("fraction", fraction, "a fraction in (0, 1] of the tensile capacity")
             gr0 = np.asarray(gr0, dtype=float)
-            rg = gr0 + fraction * (critical_length(gr0, gk, gcap) - gr0)
+            g_crit = critical_length(gr0, gk, gcap)
+            rg = gr0 + fraction * (g_crit - gr0)
+            g_near = gr0 + near * (g_crit - gr0)
             g1, g2 = np.asarray(g1, dtype=np.int64), np.asarray(g2, dtype=np.int64)
+        promote = guard_bond is not None and guarded is not None
         return cls(np.asarray(id1, dtype=np.int64), np.asarray(id2, dtype=np.int64), crit, r0 + near * (crit - r0),
                    int(every), dims, None if bond is None else np.asarray(bond, dtype=np.int64), int(fine_every),
                    g1, g2, rg, int(guard_every), float(lead_steps * every * timestep),
-                   float(lead_steps * max(int(guard_every), int(every)) * timestep))
+                   float(lead_steps * max(int(guard_every), int(every)) * timestep),
+                   g_crit if promote else None, g_near if promote else None,
+                   np.asarray(guard_bond, dtype=np.int64) if promote else None)
 
     def squared_lengths(self, positions_by_id) -> np.ndarray:
         """d_b^2 of every watched bond from ``positions_by_id`` (row k: atom id k + 1), as the loop
@@ -267,16 +320,19 @@ def loop_text() -> str:
 
 
 def commands(watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE, near: np.ndarray | None = None,
-             start: bool = True) -> list[str]:
+             start: bool = True, promoted: np.ndarray | None = None, guard: bool | None = None) -> list[str]:
     """Lines that run the engine from its current step to ``end_step`` in watched segments.
 
     Send them in one batch after at least one full ``run`` (the segments are ``pre no``); the
-    loop prints :data:`MARK` when it leaves (read it with :func:`parse`). ``near``: the watched
-    bonds already near (checked every step); ``start=False`` continues a chunk's loop that left
-    for a bond turning near (:func:`run`), keeping its guard and fine-mode counters.
+    loop prints :data:`MARK` when it leaves (read it with :func:`parse`). ``near``: the bonds already
+    near (checked every step); ``promoted``: the guarded bonds watched since they passed their guard;
+    ``start=False`` continues a chunk's loop that left for a bond turning near or a guard
+    (:func:`run`), keeping its guard and fine-mode counters; ``guard`` sends the guards' formula again
+    (default: at a start only).
     """
     counters = ("k", "f", "fine", "nr", "h", "g", *(("fs", "gc") if start else ()))
-    return [*watch.definitions(near), *((watch.guard_definition,) if start else ()),
+    send_guard = start if guard is None else guard
+    return [*watch.definitions(near, promoted), *((watch.guard_definition(promoted),) if send_guard else ()),
             f"variable        {PREFIX}end equal {int(end_step)}",
             f"variable        {PREFIX}every equal {int(watch.every)}",
             f"variable        {PREFIX}fevery equal {int(watch.fine_every)}",
@@ -286,41 +342,67 @@ def commands(watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE, near: 
 
 
 NEAR = "LIGGCHEM_BONDWATCH_NEAR"
-"""Printed by :func:`near_command`: the near test (0 or 1) of every watched bond not yet near."""
+"""Printed by :func:`near_command` (:func:`guard_command`): the near (guard) test, 0 or 1, of every
+watched bond not yet near (every guarded bond not yet watched)."""
 
 
-def near_command(watch: BondWatch, near: np.ndarray) -> str:
-    """A ``print`` of the near tests of the watched bonds not marked ``near``: after the loop left for a
-    bond turning near (no step runs in between), which ones did."""
-    terms = [f"$({t})" for t, m in zip(watch.near_terms, near) if not m]
+def near_command(watch: BondWatch, near: np.ndarray, promoted: np.ndarray | None = None) -> str:
+    """A ``print`` of the near tests of the watched (and promoted) bonds not marked ``near``: after the
+    loop left for a bond turning near (no step runs in between), which ones did."""
+    terms = [f"$({watch._near_term(int(b))})" for b in watch.rest(near, promoted)]
+    return f'print "{NEAR} ' + " ".join(terms) + '"'
+
+
+def guard_command(watch: BondWatch, promoted: np.ndarray) -> str:
+    """A ``print`` of the guard tests of the guarded bonds not yet ``promoted``: after the loop left for a
+    guard, which bonds passed theirs."""
+    terms = [f"$({t})" for t, m in zip(watch.guard_terms, promoted) if not m]
     return f'print "{NEAR} ' + " ".join(terms) + '"'
 
 
 def run(batch, watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE,
-        near: np.ndarray | None = None, fresh: bool = True) -> tuple["WatchExit", np.ndarray]:
+        near: np.ndarray | None = None, fresh: bool = True,
+        promoted: np.ndarray | None = None) -> tuple["WatchExit", np.ndarray, np.ndarray]:
     """Run the loop to ``end_step`` through ``batch`` (a callable sending lines and returning the
-    engine's output, e.g. :meth:`~liggchem.liggghts.engine.Engine.batch`) until it leaves for a hit, a
-    guard or the end step. Each time it leaves for a bond turning near, the bonds that did join the
-    near ones (checked every step from then on) and the loop goes on at the same step. Returns the last
-    exit (its segment counts summed over the loop's entries) and the near mask. A chunk's later
-    segments (after a within-chunk event) pass the mask and ``fresh=False``: the guards' and the fine
-    mode's step counters then go on from the last segment (reset, events a few steps apart would keep
-    the guards from ever being evaluated)."""
-    near = np.zeros(watch.n, dtype=bool) if near is None else np.asarray(near, dtype=bool).copy()
-    start, segments, singles = fresh, 0, 0
+    engine's output, e.g. :meth:`~liggchem.liggghts.engine.Engine.batch`) until it leaves for a hit, the
+    end step, or (when ``watch`` cannot promote guarded bonds) a guard. Each time it leaves for a bond
+    turning near, the bonds that did join the near ones (checked every step from then on); each time
+    for a guard, the guarded bonds past theirs are watched from then on (``watch.promotes``); either way
+    the loop goes on at the same step. Returns the last exit (its segment counts summed over the
+    loop's entries), the near mask (watched then guarded bonds) and the promoted mask. A chunk's later
+    segments (after a within-chunk event) pass both masks and ``fresh=False``: the guards' and the
+    fine mode's step counters then go on from the last segment (reset, events a few steps apart
+    would keep the guards from ever being evaluated)."""
+    size = watch.n + watch.n_guarded
+    near = np.zeros(size, dtype=bool) if near is None else np.asarray(near, dtype=bool).copy()
+    if near.size == watch.n:
+        near = np.concatenate([near, np.zeros(watch.n_guarded, dtype=bool)])
+    promoted = (np.zeros(watch.n_guarded, dtype=bool) if promoted is None
+                else np.asarray(promoted, dtype=bool).copy())
+    start, guard, segments, singles = fresh, fresh, 0, 0
     while True:
-        exit = parse(batch(commands(watch, end_step, loop_file, near, start)))
+        exit = parse(batch(commands(watch, end_step, loop_file, near, start, promoted, guard)))
         if exit is None:
             raise RuntimeError(f"the bond watch printed no {MARK} line")
         segments, singles = segments + exit.segments, singles + exit.single_steps
-        if not exit.near_exit:
-            return dataclasses.replace(exit, segments=segments, single_steps=singles), near
-        rest = np.flatnonzero(~near)
-        flags = parse_near(batch([near_command(watch, near)]), rest.size)
-        if not flags.any():  # the same formula, evaluated again at the same step: cannot differ
-            raise RuntimeError(f"the bond watch left for {exit.near} near bond(s) its {NEAR} line does not show")
-        near[rest[flags]] = True
-        start = False
+        start = guard = False
+        if exit.near_exit:
+            rest = watch.rest(near, promoted)
+            flags = parse_near(batch([near_command(watch, near, promoted)]), rest.size)
+            if not flags.any():  # the same formula, evaluated again at the same step: cannot differ
+                raise RuntimeError(f"the bond watch left for {exit.near} near bond(s) its {NEAR} line does not show")
+            near[rest[flags]] = True
+            continue
+        if exit.guarded and not exit.hit and watch.promotes:
+            rest = np.flatnonzero(~promoted)
+            flags = parse_near(batch([guard_command(watch, promoted)]), rest.size)
+            if not flags.any():
+                raise RuntimeError(f"the bond watch left for {exit.guarded} guarded bond(s) its {NEAR} line "
+                                   "does not show")
+            promoted[rest[flags]] = True
+            guard = True  # the guards' formula without the bonds watched now
+            continue
+        return dataclasses.replace(exit, segments=segments, single_steps=singles), near, promoted
 
 
 def parse_near(lines: list[str], n: int) -> np.ndarray:
@@ -361,6 +443,7 @@ class WatchLengths:
     past : watched bonds past their critical length (the engine's test: d^2 > r_crit^2).
     promote : guarded bonds past their guard length.
     stretch_ratio : (d - r0) / (r_crit - r0) of every watched bond: its tension over its capacity.
+    past_guarded : guarded bonds past their critical length (a watch that promotes guards; else none).
     """
 
     d2_watched: np.ndarray
@@ -368,6 +451,7 @@ class WatchLengths:
     past: np.ndarray
     promote: np.ndarray
     stretch_ratio: np.ndarray
+    past_guarded: np.ndarray | None = None
 
 
 def parse_lengths(lines: list[str], watch: BondWatch, r0=None, exit: "WatchExit | None" = None) -> WatchLengths:
@@ -383,15 +467,18 @@ def parse_lengths(lines: list[str], watch: BondWatch, r0=None, exit: "WatchExit 
         raise ValueError(f"{LENGTHS}: {values.size} values for {n} watched and {g} guarded bonds")
     dw, dg = values[:n], values[n:]
     crit2, guard2 = np.asarray(watch.r_crit) ** 2, np.asarray(watch.r_guard) ** 2
-    past, promote = dw > crit2, dg > guard2
+    gcrit2 = np.asarray(watch.guard_r_crit) ** 2 if watch.promotes else np.full(g, np.inf)
+    every2 = np.concatenate([crit2, gcrit2])
+    past_all = values > every2
+    promote = dg > guard2
     if exit is not None:
-        past = _at_least(past, dw / np.where(crit2 > 0, crit2, 1.0), exit.past)
+        past_all = _at_least(past_all, values / np.where(every2 > 0, every2, 1.0), exit.past)
         promote = _at_least(promote, dg / np.where(guard2 > 0, guard2, 1.0), exit.guarded)
     ratio = np.full(n, np.nan)
     if r0 is not None and n:
         r0 = np.asarray(r0, dtype=float)
         ratio = (np.sqrt(dw) - r0) / (np.asarray(watch.r_crit) - r0)
-    return WatchLengths(dw, dg, past, promote, ratio)
+    return WatchLengths(dw, dg, past_all[:n], promote, ratio, past_all[n:] if watch.promotes else None)
 
 
 def _at_least(mask: np.ndarray, score: np.ndarray, count: int) -> np.ndarray:

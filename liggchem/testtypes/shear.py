@@ -382,7 +382,8 @@ def engine_watch(s: Session) -> BondWatch | None:
     return bondwatch.BondWatch.of_bonds(request.id1, request.id2, request.r0, request.k_harmonic, request.capacity,
                                         near=request.near, every=request.every, dims=request.dims, bond=request.bond,
                                         guarded=request.guarded, guard_every=request.guard_every,
-                                        lead_steps=request.lead_steps, timestep=request.timestep)
+                                        lead_steps=request.lead_steps, timestep=request.timestep,
+                                        guard_bond=request.guard_bond)
 
 
 def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[int, intentmod.Commands]],
@@ -400,7 +401,7 @@ def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[in
     loop = s.run_dir / bondwatch.LOOP_FILE
     if not loop.exists():  # written once per run directory; the loop keeps no state of its own
         loop.write_text(bondwatch.loop_text())
-    done, near = 0, None
+    done, near, promoted = 0, None, None
     plan = [(o, c) for o, c in sorted(events, key=lambda e: e[0]) if 0 < o < steps] + [(steps, None)]
     for offset, out in plan:
         if offset <= done:
@@ -409,15 +410,18 @@ def run_watched_chunk(s: Session, steps: int, setup: bool, events: list[tuple[in
             engine.run(1, setup=True, chunk=label)
             done, setup = done + 1, False
         if offset > done:
-            try:  # the bonds near failure stay near for the chunk's later segments
-                exit, near = bondwatch.run(lambda lines: engine.batch(lines, chunk=label), watch, start + offset,
-                                           near=near, fresh=near is None)
+            try:  # the bonds near failure (and the guarded ones watched since) stay so for the chunk
+                exit, near, promoted = bondwatch.run(lambda lines: engine.batch(lines, chunk=label), watch,
+                                                     start + offset, near=near, fresh=near is None, promoted=promoted)
             except RuntimeError as exc:
                 raise RuntimeError(f"{label}: {exc}") from None
             if exit.hit:
-                lengths = engine.batch([bondwatch.lengths_command(watch)], chunk=label)
-                past = bondwatch.parse_lengths(lengths, watch, exit=exit).past
-                s.chem.watch_hit(watch.bond[past])
+                lengths = bondwatch.parse_lengths(engine.batch([bondwatch.lengths_command(watch)], chunk=label),
+                                                  watch, exit=exit)
+                hit = watch.bond[lengths.past]
+                if lengths.past_guarded is not None:
+                    hit = np.concatenate([hit, watch.guard_bond[lengths.past_guarded]])
+                s.chem.watch_hit(hit)
                 if exit.step == start:  # past at the chunk's first step (the snapshot's digits): one step on
                     engine.run(1, setup=False, chunk=label)
                     return 1

@@ -624,7 +624,7 @@ class CementChemistry(Chemistry):
         watched = self.watched()
         idx = np.flatnonzero(watched)
         capacity = self.tensile_strength * bondmod.bond_area(self.radius, self.thickness, self.section)
-        guarded = None
+        guarded, g = None, None
         if self.watching and self.p.watch_guard > 0:
             g = np.flatnonzero(self.intact & ~watched & (self.harmonic() > 0))
             if g.size:
@@ -636,7 +636,7 @@ class CementChemistry(Chemistry):
                                 k_harmonic=self.harmonic()[idx], capacity=capacity[idx], near=float(self.p.watch_near),
                                 every=int(self.p.watch_every), dims=3 if self.three_d else 2, guarded=guarded,
                                 guard_every=int(self.p.watch_guard_every), lead_steps=float(self.p.watch_lead),
-                                timestep=float(self.timestep))
+                                timestep=float(self.timestep), guard_bond=g if guarded is not None else None)
 
     def watch_hit(self, bonds: np.ndarray) -> None:
         """The engine's watch ended the chunk because ``bonds`` (model indices) passed their strength:
