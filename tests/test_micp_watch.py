@@ -105,7 +105,7 @@ def test_asking_for_the_watch_in_a_stage_without_it_is_refused_naming_the_field(
     with pytest.raises(SceneError) as info:
         sc.load("micp_treated_dense", ["cell.test='cyclic'", "micp.bond_watch=true"])
     assert "micp.bond_watch" in str(info.value) and "'auto' or false" in str(info.value)
-    assert sc.load("micp_treated_dense", ["cell.test='cyclic'"]).params.bond_watch == "auto"
+    assert sc.load("micp_treated_dense", ["cell.test='cyclic'", "micp.bond_watch='auto'"]).params.bond_watch == "auto"
 
 
 def test_a_bond_the_engine_found_past_its_strength_breaks_whatever_the_snapshots_last_digit():
@@ -138,12 +138,12 @@ def test_the_watch_state_survives_a_checkpoint_and_an_older_checkpoint_loads():
     assert back.watch_exits == 0 and np.all(back.shear_ratio == 0)
 
 
-def test_the_watch_is_on_by_default_with_the_measured_settings():
+def test_the_watch_is_off_by_default_and_its_settings_are_the_measured_ones():
     p = sc.load("micp_treated_dense", []).params
-    assert p.bond_watch == "auto"  # benchmarks/results/bond_watch.md: it dominates the lookahead on both presets
+    assert p.bond_watch is False  # docs/bondwatch.md: within 3 % of the strength, but 2.5-3x the CPU time
     assert (p.watch_from, p.watch_near, p.watch_every, p.watch_neighbours, p.watch_guard, p.watch_guard_every,
             p.watch_lead) == (0.3, 0.97, 10, 0, 0.5, 50, 2.0)
-    assert not sc.load("micp_treated_dense", ["micp.bond_watch=false"]).params.bond_watch
+    assert sc.load("micp_treated_dense", ["micp.bond_watch='auto'"]).params.bond_watch == "auto"
 
 
 @pytest.mark.parametrize("override, field, allowed", [

@@ -29,7 +29,9 @@ SHORT = 0.001
 SCENE = "micp_treated_dense"
 # the small treated cell of test_micp_servo (80 grains, bonds of 200 kPa): the first break comes
 # near step 2800 (chunk 3-4), the checkpoint of chunk 5 after it
-CELL = [*SERVO_CELL, "output.checkpoint_every=5"]
+CELL = [*SERVO_CELL, "output.checkpoint_every=5", "micp.bond_watch=true"]
+"""With the bond watch: the first chunk after the resume is watched too (after the servo's re-seeding),
+as the uninterrupted run's was; a resume without the watch is tests/test_mpi.py's MICP case."""
 
 
 @pytest.mark.slow

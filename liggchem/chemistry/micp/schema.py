@@ -87,15 +87,16 @@ class Micp(Section):
                                    "the steps the fastest-approaching bond needs, at its load rate over the last "
                                    "chunk, to reach its strength (0: chunks as shear.coupling plans them)")
     check_min_steps: int = Field(20, ge=1, description="shortest chunk check_lookahead asks for (steps)")
-    bond_watch: bool | Literal["auto"] = Field("auto", description="check the tension of the bonds near failure "
+    bond_watch: bool | Literal["auto"] = Field(False, description="check the tension of the bonds near failure "
                                                "inside the engine (liggchem.liggghts.bondwatch): a chunk ends in "
                                                "the step a watched bond passes its strength, and the co-driver "
                                                "breaks it there (docs/bondwatch.md); check_lookahead then only "
                                                "paces the checks of the bonds not watched and the bonds' shear. "
-                                               "'auto': on when the engine runs on one MPI rank and the stage has "
-                                               "the watch (the shear); on several ranks every bond length it reads "
-                                               "is an MPI reduction, 30x dearer (docs/bondwatch.md); false: bonds "
-                                               "are looked at between chunks only")
+                                               "Every bond breaks within 3 % of its strength on the paper cell, at "
+                                               "2.5-3x the lookahead's CPU time (docs/bondwatch.md), so it is off "
+                                               "by default. 'auto': on when the engine runs on one MPI rank and "
+                                               "the stage has the watch (the shear); on several ranks every bond "
+                                               "length it reads is an MPI reduction, 30x dearer")
     watch_from: float = Field(0.3, gt=0, le=1, description="with bond_watch: the load ratio at the last check from "
                               "which a bond is watched")
     watch_every: int = Field(10, ge=1, description="with bond_watch: steps between two checks while no watched bond "
