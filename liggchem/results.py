@@ -177,9 +177,10 @@ class Results:
         """Drop the cached handles of ``path`` and of everything below it (it is being deleted)."""
         path = path.strip("/")
         for group, known in self._columns.items():
-            for name in [n for n in known if f"{group.strip('/')}/{n}".strip("/") == path
-                         or f"{group.strip('/')}/{n}".strip("/").startswith(path + "/")]:
-                del known[name]
+            for name in list(known):
+                full = f"{group.strip('/')}/{name}".strip("/")
+                if full == path or full.startswith(path + "/"):
+                    del known[name]
 
     def write_array(self, path: str, data: np.ndarray, attrs: Mapping[str, Any] | None = None) -> None:
         """Write (replace) one dataset."""

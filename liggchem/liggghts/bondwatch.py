@@ -18,24 +18,27 @@ What is watched (:class:`BondWatch`)
     steps is caught in the step it passes its critical length (within ``fine_every`` - 1 steps);
     a faster one within ``every`` steps.
 
-How (two equal-style variables)
-    ``near = sum_b (d_b^2 > r_near_b^2)`` and ``hit = sum_b (d_b^2 > r_crit_b^2)`` with
-    ``d_b^2 = (x[j]-x[i])^2 + (y[j]-y[i])^2 [+ (z[j]-z[i])^2]`` from the atoms' coordinates by
-    id (the bond's ends; ``atom_modify map`` is on with ``atom_style molecular``; on several MPI
-    ranks each ``x[ID]`` is gathered from the rank that owns the atom). A check is made before
-    the first segment and after each: while no bond is near it evaluates ``near`` only; once one
-    is, every step evaluates ``hit``, and ``near`` again every ``every`` steps (so the loop goes
-    back to long segments when the bonds relax). A bond past its critical length is past its
-    near length, so no failure is missed. The cost of a check is about 0.35 ms plus 1.3 us per
-    watched bond and variable evaluated (``benchmarks/bondwatch.py --cost``). The loop touches
-    nothing the integration sees: segments are ``pre no post no`` runs, which reproduce one long
-    run bit for bit (``tests/test_bondwatch.py``).
+How (equal-style variables)
+    ``near = sum_b (d_b^2 > r_near_b^2)`` over the watched bonds not yet near, ``hit = sum_b
+    (d_b^2 > r_crit_b^2)`` over the near ones, with ``d_b^2 = (x[j]-x[i])^2 + (y[j]-y[i])^2
+    [+ (z[j]-z[i])^2]`` from the atoms' coordinates by id (the bond's ends; ``atom_modify map`` is on
+    with ``atom_style molecular``; on several MPI ranks each ``x[ID]`` is gathered from the rank that
+    owns the atom). With a lead the near (and guard) test is also made on the ends moved on at their
+    velocities (``vx[ID]`` ...). Every ``every`` steps a check evaluates ``near``; when a bond turns
+    near the loop leaves, :func:`run` asks which (:func:`near_command`), adds it to the near bonds and
+    includes the loop again at the same step; while some bonds are near, every step evaluates
+    ``hit`` over them only. A bond past its critical length is past its near length, so no failure
+    is missed. The cost of a check is about 0.22 ms plus ~1 us per bond tested (three times that with
+    a lead; ``benchmarks/bondwatch.py --cost``). The loop touches nothing the integration sees:
+    segments are ``pre no post no`` runs, which reproduce one long run bit for bit
+    (``tests/test_bondwatch.py``).
 
 Guarded bonds (optional)
     Bonds further from failure need not be watched every step, but one may climb fast. A
-    *guarded* bond has only a guard length (e.g. the length at which it would be watched): the
-    loop leaves as soon as one passes it (checked with ``near``), so that the co-driver can
-    watch it from there. Guards are cheaper than a co-driver check every few steps to re-select.
+    *guarded* bond has only a guard length (e.g. the length at which it would be watched), tested
+    every ``guard_every`` steps: the loop leaves as soon as one passes it. With the guarded bonds'
+    critical lengths and indices (``guard_bond``) :func:`run` watches it from there on and goes on
+    (:func:`guard_command`); without, the loop's caller ends the chunk there.
 
 Not covered here: the bond shear criterion (the bond's share of the contact's tangential force,
 which no per-pair quantity of the engine exposes to a variable) stays with the co-driver's
@@ -45,8 +48,9 @@ After a hit (or a guard) the co-driver may ask for the watched bonds' lengths at
 (:func:`lengths_command`, :func:`parse_lengths`, ~1 ms) instead of a full bond snapshot: it tells
 which bonds failed and their load, enough to start their release and go on with the chunk.
 
-Everything here is text in and text out (no process): :func:`commands` gives the lines to send,
-:func:`parse` reads what the loop printed.
+Everything here is text in and text out (no process of its own): :func:`commands` gives the lines
+to send, :func:`parse` reads what the loop printed, :func:`run` drives the loop through a ``batch``
+callable the caller gives.
 """
 
 from __future__ import annotations
@@ -199,24 +203,26 @@ class BondWatch:
         k = b - self.n
         return _term(int(self.guard_id1[k]), int(self.guard_id2[k]), float(self.guard_r_crit[k]) ** 2, self.dims)
 
+    def near_mask(self, near: np.ndarray | None = None) -> np.ndarray:
+        """A near mask over the watched then the guarded bonds (a copy): none near by default, and a
+        mask over the watched bonds only widened with the guarded ones not near."""
+        if near is None:
+            return np.zeros(self.n + self.n_guarded, dtype=bool)
+        near = np.array(near, dtype=bool)
+        return np.concatenate([near, np.zeros(self.n_guarded, dtype=bool)]) if near.size == self.n else near
+
     def rest(self, near: np.ndarray, promoted: np.ndarray | None) -> np.ndarray:
         """Indices (watched, then guarded bonds) of the bonds watched and not near: what ``near`` sums."""
         watched = np.ones(self.n + self.n_guarded, dtype=bool)
         watched[self.n:] = False if promoted is None else np.asarray(promoted, dtype=bool)
-        near = np.asarray(near, dtype=bool)
-        if near.size == self.n:
-            near = np.concatenate([near, np.zeros(self.n_guarded, dtype=bool)])
-        return np.flatnonzero(watched & ~near)
+        return np.flatnonzero(watched & ~self.near_mask(near))
 
     def definitions(self, near: np.ndarray | None = None, promoted: np.ndarray | None = None) -> tuple[str, ...]:
         """The ``near``, ``hit`` and ``nsub`` variables. ``near`` marks the bonds near failure, over the
         watched then the guarded bonds (none by default); ``promoted`` the guarded bonds watched since
         they passed their guard: the ``near`` formula sums the near tests of the watched and promoted
         bonds not near, ``hit`` the near bonds' critical tests."""
-        size = self.n + self.n_guarded
-        near = np.zeros(size, dtype=bool) if near is None else np.asarray(near, dtype=bool)
-        if near.size == self.n:  # watched bonds only
-            near = np.concatenate([near, np.zeros(self.n_guarded, dtype=bool)])
+        near = self.near_mask(near)
         rest = "+".join(self._near_term(int(b)) for b in self.rest(near, promoted)) or "0"
         hit = "+".join(self._hit_term(int(b)) for b in np.flatnonzero(near)) or "0"
         return (f'variable        {PREFIX}near equal "{rest}"', f'variable        {PREFIX}hit equal "{hit}"',
@@ -373,10 +379,7 @@ def run(batch, watch: BondWatch, end_step: int, loop_file: str = LOOP_FILE,
     segments (after a within-chunk event) pass both masks and ``fresh=False``: the guards' and the
     fine mode's step counters then go on from the last segment (reset, events a few steps apart
     would keep the guards from ever being evaluated)."""
-    size = watch.n + watch.n_guarded
-    near = np.zeros(size, dtype=bool) if near is None else np.asarray(near, dtype=bool).copy()
-    if near.size == watch.n:
-        near = np.concatenate([near, np.zeros(watch.n_guarded, dtype=bool)])
+    near = watch.near_mask(near)
     promoted = (np.zeros(watch.n_guarded, dtype=bool) if promoted is None
                 else np.asarray(promoted, dtype=bool).copy())
     start, guard, segments, singles = fresh, fresh, 0, 0

@@ -103,19 +103,20 @@ Bonds
   bond table is rewritten only when growth or breakage changed it. L = 0 is the behaviour before
   (chunks as the coupling plans them, growth sent every chunk). Measured in
   ``benchmarks/bond_overload.py`` (docs/micp.md, "Overload at break").
-- **Bond watch** (``micp.bond_watch``, docs/bondwatch.md; 'auto', the default: on in the shear stage
-  on one MPI rank): the tension of the bonds at load ratio >= ``micp.watch_from`` at the last check
-  (and, with ``micp.watch_neighbours`` h > 0, of every bond within h bond hops of one broken at the
-  last check or still releasing) is checked inside the engine (:meth:`CementChemistry.bond_watch`, a
-  :class:`~liggchem.chemistry.contract.BondWatchRequest`): a harmonic bond fails in tension at the
-  length r0 + sigma_t A_b / (2 K). The engine tests every ``micp.watch_every`` steps which watched
-  bonds are past ``micp.watch_near`` of their failure stretch, now or extrapolated at their present
-  stretch rate over ``micp.watch_lead`` check intervals, and tests those every step for failure; the
-  other intact bonds are guarded (``micp.watch_guard``: the chunk ends when one passes that fraction
-  of its strength, tested every ``micp.watch_guard_every`` steps with the same extrapolation). The
-  test type's chunk loop ends the chunk in the step a bond passes its strength and tells the model
-  which (:meth:`CementChemistry.watch_hit`); the check at that step breaks them (tensile, whatever
-  the snapshot's sixth digit: WATCH_BREAK_TOLERANCE) and the chunk loop goes on from there. The
+- **Bond watch** (``micp.bond_watch``, docs/bondwatch.md; off by default, 'auto': on in the shear
+  stage on one MPI rank): the tension of the bonds at load ratio >= ``micp.watch_from`` at the last
+  check (and, with ``micp.watch_neighbours`` h > 0, of every bond within h bond hops of one broken
+  at the last check or still releasing) is checked inside the engine
+  (:meth:`CementChemistry.bond_watch`, a :class:`~liggchem.chemistry.contract.BondWatchRequest`): a
+  harmonic bond fails in tension at the length r0 + sigma_t A_b / (2 K). The engine tests every
+  ``micp.watch_every`` steps which watched bonds are past ``micp.watch_near`` of their failure
+  stretch, now or extrapolated at their present stretch rate over ``micp.watch_lead`` check
+  intervals, and tests those every step for failure; the other intact bonds are guarded
+  (``micp.watch_guard``: one that passes that fraction of its strength, tested every
+  ``micp.watch_guard_every`` steps with the same extrapolation, is watched from there on). The test
+  type's chunk loop ends the chunk in the step a bond passes its strength and tells the model which
+  (:meth:`CementChemistry.watch_hit`); the check at that step breaks them (tensile, whatever the
+  snapshot's sixth digit: WATCH_BREAK_TOLERANCE) and the chunk loop goes on from there. The
   lookahead then paces only the bonds not watched and the watched bonds' shear
   (:meth:`CementChemistry.paced_ratios`). Diagnostics: ``watched_bonds``, ``watch_exits`` (so far)
   and ``watch_exit`` (this chunk was ended by the watch).
