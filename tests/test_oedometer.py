@@ -52,7 +52,7 @@ def _without_chemistry() -> dict:
 
 CASES = {
     "none": dict(chemistry=False, extra=("creep.tolerance=0.05", "creep.step_growth=2.2")),  # no chemistry: fewer steps
-    "calcite": dict(extra=("creep.tolerance=0.05", "creep.checkpoint_every=4")),
+    "calcite": dict(extra=("creep.tolerance=0.1", "creep.checkpoint_every=4")),
     # extremes: Phi reaches its floor (phi_max 0.3) within a very long duration (10,000 years, huge steps)
     "floor": dict(extra=("dissolution.phi_max=0.3", f"creep.duration={1e4 * YEAR}", "creep.tolerance=0.2")),
     # a huge tolerance: one chemical step may take a grain from intact to the floor

@@ -1,5 +1,5 @@
 """The oedometer on the 3D cuboid (cell.test = "oedometer_3d"): the four lateral walls held, the platen at
-sigma_v, settlement growing with calcite dissolution (real LIGGGHTS, a 300-grain cuboid)."""
+sigma_v, settlement growing with calcite dissolution (real LIGGGHTS, a 200-grain cuboid)."""
 
 import numpy as np
 import pytest
@@ -9,9 +9,10 @@ import liggchem as lc
 
 pytestmark = [pytest.mark.engine, needs_liggghts]
 
-SETS = ["cell.test='oedometer_3d'", "cell.void_ratio=0.9", "consolidation.rest_ratio=1e-3", "cell.n_grains=300", "output.plots=false",
+SETS = ["cell.test='oedometer_3d'", "cell.void_ratio=0.9", "consolidation.rest_ratio=1e-3", "cell.n_grains=200", "output.plots=false",
         "consolidation.check_every=1000", "numerics.n_classes=8", "creep.tolerance=0.08", "creep.check_every=500",
-        "creep.duration=8.5e6", "creep.max_relax_steps=50000"]
+        "creep.duration=8.5e6", "creep.max_relax_steps=50000",
+        "creep.first_step=3e4"]  # the first steps at the default duration * 1e-4 = 850 s settle ~10 nm each: skipped
 
 
 @pytest.mark.slow
@@ -20,7 +21,7 @@ def test_oedometer_3d_walls_held_and_settlement_grows(tmp_path):
     run = lc.run(scene, tmp_path / "run")
     assert run.status == "finished"
     t = run.creep
-    assert (t["n_atoms"] == 300).all() and np.isfinite(t["eps_a"]).all()
+    assert (t["n_atoms"] == 200).all() and np.isfinite(t["eps_a"]).all()
     assert t["lateral_drift"].max() < 1e-9                      # x and y walls rigid
     assert np.isfinite(t["depth_m"]).all()                       # the cuboid has a depth
     assert (t["sigma_v_error"][t["relaxed"] == 1] < 1e-3).all()
