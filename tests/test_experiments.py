@@ -119,7 +119,7 @@ def test_dissolution_set_runs_and_reports(tmp_path, stage1_store):
     assert markdown(table).count("\n") == len(table) + 2
 
 
-TINY_MICP = ["cell.n_grains=80", "shear.axial_strain_end=0.004", "shear.chunk_steps=500", "output.plots=false",
+TINY_MICP = ["cell.n_grains=80", "cell.void_ratio=0.3", "shear.axial_strain_end=0.004", "shear.chunk_steps=500", "output.plots=false",
              "consolidation.check_every=1000", "consolidation.rest_ratio=1e-3", "micp.settle_steps=500"]
 
 

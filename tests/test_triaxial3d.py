@@ -1,5 +1,5 @@
 """The 3D triaxial cell (cell.test = "triaxial_3d"): input checks and the specimen without the engine,
-then real LIGGGHTS runs of a 300-grain cuboid: stage 1 on six walls, the four lateral servos holding
+then real LIGGGHTS runs of a 200-grain cuboid: stage 1 on six walls, the four lateral servos holding
 sigma3 (and sigma2 in a true triaxial test), eps_v's sign, q from the raw wall forces over the
 current wall areas, a hand run of the rendered deck, and a killed run resumed."""
 
@@ -27,7 +27,7 @@ from test_checkpoint import WINDOW, assert_contiguous, cli_args, curve_deviation
 SLOW_FIXTURES = ("cells",)
 """Module fixtures that run the engine for longer than a few seconds: their tests are slow (conftest.py)."""
 
-SMALL = ["cell.n_grains=300", "cell.void_ratio=0.9", "consolidation.rest_ratio=1e-3", "shear.chunk_steps=400", "output.sample_every=100", "output.sample_strain=0",
+SMALL = ["cell.n_grains=200", "cell.void_ratio=0.9", "consolidation.rest_ratio=1e-3", "shear.chunk_steps=400", "output.sample_every=100", "output.sample_strain=0",
          "output.min_samples=0", "consolidation.check_every=1000", "output.checkpoint_every=0"]
 LATERAL = ["s_left", "s_right", "s_front", "s_back"]
 
