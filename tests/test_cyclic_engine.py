@@ -35,8 +35,10 @@ LIQUEFYING = {**LOOSE, "cyclic.csr": 0.12, "cyclic.max_cycles": 30, "output.chec
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("cyclic_stage1")
+def cache(stage1_store):
+    """The session's stage-1 store (conftest.stage1_store): the loose MICP cells here consolidate as the
+    cyclic set's test in test_experiments does, once for both."""
+    return stage1_store
 
 
 def _run(tmp_path_factory, cache, base, values, name):

@@ -157,12 +157,12 @@ def test_treated_cell_is_stronger_than_untreated(treated, untreated):
         assert t["eps_axial"].iloc[-1] == pytest.approx(0.006, rel=0.05)
 
 
-def test_zero_urease_rate_gives_the_untreated_mechanical_response(untreated, tmp_path_factory):
+def test_zero_urease_rate_gives_the_untreated_mechanical_response(untreated, tmp_path_factory, stage1_store):
     _, _, out, _ = untreated
     with h5py.File(out / "results.h5", "r") as f:
         assert f["chemistry"].attrs["n_bonds_created"] == 0
         assert "no calcite" in f["chemistry"].attrs["bonds_note"]
-    none = _run(tmp_path_factory, "none", [])
+    none = _run(tmp_path_factory, "none", [], store=stage1_store)  # from the untreated run's stored stage 1
     u = macro.read_macro_csv(out / "macro.csv")
     n = macro.read_macro_csv(none[2] / "macro.csv")
     # same consolidation; the restart only loses tangential histories: peak q within 15 %

@@ -18,7 +18,9 @@ from liggchem import testtypes
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 SMALL = {"cell.n_grains": 150, "cell.test": "isotropic", "isotropic.levels_per_decade": 2,
-         "isotropic.stress_max": 4e6, "isotropic.stress_min": 7e5}
+         "isotropic.stress_max": 4e6, "isotropic.stress_min": 7e5,
+         "consolidation.rest_ratio": 1e-3, "consolidation.check_every": 1000}
+"""The 150-grain cell, consolidated at a tenfold looser rest (the subject is the test type after stage 1)."""
 
 
 @pytest.fixture
@@ -96,6 +98,7 @@ def test_an_entry_point_of_another_distribution_registers_the_test_type(tmp_path
         "[liggchem.tests]\nisotropic = isotropic:TEST\nisotropic_3d = isotropic:TEST_3D\n")
     scene = tmp_path / "iso.toml"
     scene.write_text('name = "iso"\n[cell]\nn_grains = 150\ntest = "isotropic"\n[output]\nplots = false\n'
+                     '[consolidation]\nrest_ratio = 1e-3\ncheck_every = 1000\n'
                      '[isotropic]\nlevels_per_decade = 2\nstress_max = 4e6\nstress_min = 7e5\n')
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), *sys.path])}
     check = subprocess.run([sys.executable, "-m", "liggchem", "check", str(scene)], capture_output=True, text=True,
