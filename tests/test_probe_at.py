@@ -152,7 +152,7 @@ def test_probe_at_is_validated_before_anything_is_written(tmp_path):
              ("oedometer", "probe.at=[-1.0]", ">= 0"),                    # negative
              ("oedometer", "probe.at=[1e6, 1e6]", "distinct"),            # twice the same
              ("oedometer", f"probe.at={[float(k) for k in range(101)]}", "at most 100"),
-             ("default", "probe.at=[1e6]", "oedometer"),                  # a shear: no [probe] section
+             ("default", "probe.at=[1e6]", "shear.axial_strain_end"),    # a shear: axial strains up to its end
              ("cyclic", "probe.at=[1e6]", "oedometer"),
              ("probe", "probe.at=[1e6]", "oedometer")]                    # the probe test probes once
     for name, value, allowed in cases:

@@ -15,10 +15,19 @@ In an oedometer test (``probe.at``) the probe runs inside the creep session: its
 the creep deck's (:func:`creep_setup_commands`), the top platen's servo is held during the probes and
 given back its speed cap after them (:func:`release_commands`), and every moved wall gets back its
 stage-1 target and gain (:func:`restore_commands`) before it is held again.
+
+In a shear (``probe.at`` of the biaxial and triaxial tests) the probe runs inside the shear session:
+:func:`shear_hold_commands` stops the sample fix and the engine's running peak of q, holds every wall
+and adds the probe's rest measures and damping; :func:`shear_release_commands` takes all of it back
+from the session's own decks (thermo settings of the set-up deck, every ``fix_modify ... servo/`` line
+of the shear deck, the sample fix appending to its file) and gives the moved lateral walls their
+stage-1 target variable again. Every ``fix_modify`` of a servo resets its integral: the shear goes on
+from rest with zero integrals, as at the start of the stage.
 """
 
 from __future__ import annotations
 
+from liggchem.liggghts import script
 from liggchem.liggghts.servo import TARGET_FORCE
 
 HELD_SPEED = 1e-300
@@ -96,3 +105,41 @@ def restore_commands(walls, kp: float) -> list[str]:
 def release_commands(wall: str, vel_max: float) -> list[str]:
     """A held servo wall free again at speed cap ``vel_max`` (m/s): its target and gains were not touched."""
     return [f"fix_modify      {wall} servo/vel_max {vel_max:.10g}"]
+
+
+REST_COMPUTE = "lgc_pb_fub"
+PAUSED_PEAK = 10**18
+"""The first step of the engine's running peak of q while a probe runs (never: the peak is paused)."""
+
+
+def shear_hold_commands(walls, density: float, sigma_ref: float, force_ref: float, damping_gamma: float,
+                        thermo_every: int) -> list[str]:
+    """A probe instant of a shear begins: no shear samples, the running peak of q paused, every wall held,
+    the probe's rest measures (:func:`setup_commands`, relative to ``sigma_ref``) and damping."""
+    return ["unfix           sample", f"variable        lgc_pk_from equal {PAUSED_PEAK}", *hold_commands(walls),
+            *setup_commands(walls, density, sigma_ref, force_ref, damping_gamma, thermo_every)]
+
+
+def shear_release_commands(setup_text: str, shear_text: str, moved_lateral, damping_gamma: float,
+                           peak_from: int, servo: list[str] | None = None) -> list[str]:
+    """A probe instant of a shear ends: the set-up deck's thermo settings and the shear deck's thermo
+    interval back, the probe's compute and damping gone, the moved lateral walls (``moved_lateral``)
+    back on their stage-1 target variable, every servo line of the shear deck re-issued (the platens'
+    speed, the lateral gains and caps), ``servo`` (a model's lateral servo in force, its commands) after
+    them, the sample fix again (appending to its file) and the running peak of q from step ``peak_from``."""
+    setup, shear = script.lines(setup_text), script.lines(shear_text)
+    thermo = [line for line in setup if line.split()[0] in ("thermo_style", "thermo_modify")]
+    interval = [line for line in shear if line.split()[0] == "thermo"][-1:]
+    servos = [line for line in shear if line.split()[0] == "fix_modify" and len(line.split()) > 2
+              and line.split()[2].startswith("servo/")]
+    sample = [line for line in shear if line.split()[:2] == ["fix", "sample"]]
+    if not thermo or not sample:
+        raise ValueError("the session's decks have no thermo_style or no sample fix: not liggchem shear decks")
+    head, sep, rest = sample[-1].partition(" file ")
+    fix_sample = f"{head} append {rest.split()[0]} screen no title none"
+    out = [*thermo, *interval, f"uncompute       {REST_COMPUTE}"]
+    if damping_gamma > 0:
+        out.append(f"unfix           {CREEP_DAMPING_FIX}")
+    out += [f"fix_modify      {w} servo/target_val v_{WALL_TARGET[w]}" for w in moved_lateral]
+    out += [*servos, *(servo or []), fix_sample, f"variable        lgc_pk_from equal {int(peak_from)}"]
+    return out

@@ -34,8 +34,10 @@ bonds are not checked for breakage (at strains of 1e-5 none is near its strength
 The probe sequence (:func:`probe_sequence`: the reference, then every probe) is shared with the
 oedometer tests, which run it at the chemical times ``probe.at`` of their creep stage
 (:mod:`liggchem.testtypes.creep`); there the rest thresholds are relative to sigma_v and the axial
-probe moves the bottom platen, so that the top platen's servo keeps its target and gains. Probing
-at chosen strains of a shear is not built (``probe.at`` is refused there, naming it).
+probe moves the bottom platen, so that the top platen's servo keeps its target and gains. The shear
+tests (biaxial, triaxial_3d) run it at the axial strains ``probe.at`` of their shear, the walls held
+(:mod:`liggchem.testtypes.shear`; rest thresholds relative to sigma3). The cyclic tests refuse
+``probe.at`` (naming it).
 """
 
 from __future__ import annotations
@@ -85,7 +87,9 @@ class Probe(Section):
     """The small-strain probe (``cell.test = 'probe'`` or ``'probe_3d'``, docs/smallstrain.md): after stage 1
     (and a treatment) every wall is held and one wall at a time moves in and out by a strain amplitude. The
     oedometer tests (``'oedometer'``, ``'oedometer_3d'``) read it too: ``probe.at`` lists the chemical times
-    of their creep stage at which the same probes run, the rest thresholds then relative to sigma_v."""
+    of their creep stage at which the same probes run, the rest thresholds then relative to sigma_v; and the
+    shear tests (``'biaxial'``, ``'triaxial_3d'``): ``probe.at`` lists axial strains of the shear, the rest
+    thresholds relative to sigma3."""
 
     section_name: ClassVar[str] = "probe"
     strain: float = Field(1e-5, description="probe amplitude: a wall moves by this strain of the cell's length "
@@ -105,10 +109,12 @@ class Probe(Section):
                            "every grain feels -damping m_mean v (zero at rest)")
     linearity_tolerance: float = Field(0.05, gt=0, lt=1, description="the response is called linear when both "
                                        "signs and both amplitudes give moduli within this (relative)")
-    at: list[float] = Field(default_factory=list, description="oedometer tests only: chemical times (s) of the "
-                            "creep stage at which it pauses and probes the assembly at rest (0: after loading; "
-                            f"each between 0 and creep.duration, distinct, in any order, at most {MAX_AT}); empty: "
-                            "none")
+    at: list[float] = Field(default_factory=list, description="oedometer tests: chemical times in seconds of the creep "
+                            "stage at which it pauses and probes the assembly at rest (0: after loading; each between "
+                            "0 and creep.duration); biaxial and triaxial_3d: axial strains of the shear (fractions, as "
+                            "shear.axial_strain_end; each above 0 and at most shear.axial_strain_end) at which the "
+                            f"walls are held and the assembly probed at rest; distinct, in any order, at most {MAX_AT}; "
+                            "empty: none")
 
     @model_validator(mode="after")
     def _amplitudes(self):
@@ -129,8 +135,9 @@ class Probe(Section):
     def _times(self):
         at = list(self.at)
         if (len(at) > MAX_AT or len(set(at)) != len(at) or any(not math.isfinite(t) or t < 0 for t in at)):
-            raise SceneError("probe.at", at, f"a list of at most {MAX_AT} distinct chemical times (s), each >= 0 "
-                             "and at most creep.duration (an option of cell.test = 'oedometer' or 'oedometer_3d')")
+            raise SceneError("probe.at", at, f"a list of at most {MAX_AT} distinct values, each >= 0: chemical times "
+                             "(s) up to creep.duration with cell.test = 'oedometer' or 'oedometer_3d', axial strains "
+                             "above 0 up to shear.axial_strain_end with 'biaxial' or 'triaxial_3d'")
         return self
 
 
@@ -181,6 +188,11 @@ def _read(s, st: ProbeState, label: str, fields: tuple[str, ...] | None = None) 
         raise EngineError(f"non-finite {bad[0]} in the probe (the assembly blew up)", chunk=label,
                           last_lines=lines[-5:])
     return values
+
+
+def read_state(s, st: ProbeState, label: str) -> dict[str, float]:
+    """The cell's sample fields and the probe's rest measures now (between runs)."""
+    return _read(s, st, label)
 
 
 def _run(s, st: ProbeState, steps: int, label: str) -> None:
@@ -387,7 +399,8 @@ class ProbeStage(Stage):
         if params(scene).at:
             raise SceneError("probe.at", list(params(scene).at), f"no value with cell.test = '{test.name}' (this test "
                              "probes once, after stage 1 and a treatment; probe.at is an option of cell.test = "
-                             "'oedometer' or 'oedometer_3d', probing at chemical times of the creep stage)")
+                             "'oedometer' or 'oedometer_3d', probing at chemical times of the creep stage, and of "
+                             "'biaxial' or 'triaxial_3d', probing at axial strains of the shear)")
         plain = type(scene.shear)()
         for name in type(scene.shear).model_fields:
             value = getattr(scene.shear, name)

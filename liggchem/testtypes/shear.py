@@ -19,6 +19,22 @@ chunk, and the first step after the restart runs with the wall's target force bi
 (G_i dt)`` times itself, which leaves the integral sum (err dt = -bias dt) at the value that
 reproduces that velocity (G_i = vel_max ki, the physical integral gain); the target variable is
 restored before the second step, without ``fix_modify`` (which would reset the integral again).
+
+**Probes at chosen strains** (``probe.at``, the ``[probe]`` section, docs/smallstrain.md): axial
+strains eps_a = (H0 - H) / H0 of the shear, fractions as ``shear.axial_strain_end``. A chunk that would
+pass a listed strain is cut to end on the step that reaches it (the platens close at a constant
+speed, so the strain of a step is known in advance: within one step's strain, strain_rate dt, of the
+listed value). After that chunk (its macro rows, its chemistry and its /chunks row) every wall is held,
+the shear samples and the engine's running peak of q are paused, and the probe sequence of
+:mod:`liggchem.testtypes.probe` runs as in the probe test (the reference relaxed to rest with the walls
+held, then each axis and sign at both amplitudes; rest thresholds relative to sigma3, the axial probe
+moving the top platen). Then every wall gets the shear deck's servo back (the platens their speed, the
+lateral walls their gains, the moved ones their target; a model's lateral servo in force after them)
+and the shear goes on from rest, as it began: the servos' integrals restart at zero
+(:func:`liggchem.liggghts.probe.shear_release_commands`). Probe steps count in no mechanical or chemical
+time, and chemistry does not advance during a probe. One row per instant in ``probe_at.csv`` /
+``/probe_at`` (:data:`PROBE_AT_COLUMNS`), every probe in ``probe.csv`` / ``/probe``; a checkpoint due
+after that chunk is written after the probe (a resume from an earlier one probes the instant again).
 """
 
 from __future__ import annotations
@@ -33,12 +49,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from liggchem import units
 from liggchem.chemistry.contract import SetLateralServo, ShearContext
 from liggchem.errors import PluginError, SceneError
 from liggchem.liggghts import bonded
 from liggchem.liggghts import commands as ops
 from liggchem.liggghts import deck as deckmod
 from liggchem.liggghts import intents as intentmod
+from liggchem.liggghts import probe as engine_probe
 from liggchem.liggghts.protocol import SHEAR_START, lateral_positions, lateral_protocol
 from liggchem.liggghts.resume import resume_setup_commands, resume_shear_commands
 from liggchem.liggghts.servo import servo_seed_targets
@@ -47,6 +65,7 @@ from liggchem.pipeline import signals
 from liggchem.pipeline.coupling import next_chunk_steps
 from liggchem.scene.derived import intermediate_stress
 from liggchem import testtypes
+from liggchem.testtypes import probe as probemod
 from liggchem.testtypes.contract import Cell, ResumePlan, Stage
 from liggchem.chemistry.intents import ContractError, check_state_columns, plugin_name, unguarded
 
@@ -62,6 +81,27 @@ SEED_STEPS = 10
 ATOM_DUMP_DIR = "dumps"
 SNAPSHOT_CONTACT_KEYWORDS = "pos id force_normal force_tangential delta"
 """The contact compute a run defines for the user's grain snapshots alone (output.atoms_every)."""
+PROBE_AT = "probe_at"
+PROBE_AT_CSV = "probe_at.csv"
+PROBE_ROWS = probemod.TABLE
+PROBE_ROWS_CSV = f"{probemod.TABLE}.csv"
+PROBE_AT_COLUMNS = ("instant", "eps_axial_at", "eps_axial", "eps_vol", "porosity", "void_ratio", "coordination",
+                    "sigma1_Pa", "sigma2_Pa", "sigma3_Pa", "q_Pa", "q_loading_Pa", "time_mech_s", "time_chem_s",
+                    "mean_phi", "mean_xi", "rho_bulk_kg_m3", "G0_Pa", "E0_Pa", "M0_Pa", "M0_lateral_Pa", "nu0",
+                    "Vs_m_s", "Vp_m_s", "G_xz_Pa", "G_yz_Pa", "G_xy_Pa", "G0_second_Pa", "G0_amplitude_ratio",
+                    "M0_amplitude_ratio", "sign_deviation_max", "linear", "probes", "unrelaxed", "reference_steps",
+                    "probe_steps", "probe_dH", "chunk", "step", "wall_s")
+"""probe_at.csv and results.h5 /probe_at of a shear, one row per probe instant (``probe.at``): the strain
+listed (eps_axial_at) and the one reached (eps_axial, from the reference's height), the state of the
+reference at rest (eps_vol, porosity, void ratio, coordination, sigma1, sigma2 (3D; NaN in 2D), sigma3,
+q), q_loading_Pa the deviator of the last sample before the hold (the loading value; q_Pa is the relaxed
+one whose moduli are measured), the mechanical and chemical time of the shear, the model's mean_phi and
+mean_xi (0 without them), the moduli at the first amplitude and the linearity ratios (as the
+oedometer's, docs/smallstrain.md), how the probes came to rest, probe_dH = 1 - H_after / H_reference
+(the height the probes left behind), the chunk it follows and the engine step after it."""
+PROBE_ROW_COLUMNS = ("instant", *probemod.COLUMNS)
+"""probe.csv and results.h5 /probe of a shear: the probe test's columns, per instant."""
+TABLES = {PROBE_AT: PROBE_AT_COLUMNS, PROBE_ROWS: PROBE_ROW_COLUMNS}
 
 
 @dataclass
@@ -88,6 +128,7 @@ class ShearState:
     lateral_velocity: list[float] | None = None  # their mean velocity over the last chunk (m/s)
     resumes: int = 0
     d0: float | None = None     # 3D triaxial cell: depth (y) at the start of the shear stage (m)
+    probes_done: int = 0        # probe instants (probe.at, sorted) done
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -268,9 +309,13 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
     step_wall0 = st.step
     monitor = Monitor(s)
     _, lateral_print, _ = lateral_protocol(s.test.dim)
+    instants = probe_strains(scene)
+    strain_rate = s.derived.strain_rate  # the platens close at it: eps_a = strain_rate time_mech
     if st.chunks_done == 0:
         s.progress.say(f"shear: {st.remaining} steps in {st.n_chunks} chunks to eps_a = "
-                       f"{scene.shear.axial_strain_end:g}", force=True, kind="stage", stage="shear")
+                       f"{scene.shear.axial_strain_end:g}" + (f", probed at eps_a = {', '.join(f'{e:g}' for e in instants)}"
+                                                              if instants else ""), force=True, kind="stage",
+                       stage="shear")
     while st.remaining > 0:
         signals.check()  # a signal whose interrupt was lost (raised inside a __del__) stops here
         engine = s.engine
@@ -282,6 +327,10 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
         if by_strain:  # end the chunk at the next checkpoint strain (fixed steps, whatever the chunks)
             to_checkpoint = math.ceil((next_checkpoint(st.time_mech, ck_time) - st.time_mech) / dt - 1e-9)
             steps = max(1, min(steps, to_checkpoint))
+        if st.probes_done < len(instants):  # end the chunk on the step that reaches the next probe strain
+            to_probe = max(1, math.ceil((instants[st.probes_done] / strain_rate - st.time_mech) / dt - 1e-9))
+            if to_probe < steps:
+                steps, capped = to_probe, True  # adaptive coupling plans on as after a capped chunk
         label = (f"shear chunk {st.chunks_done + 1}/{'~' if adaptive else ''}{st.n_chunks} "
                  f"(steps {step}-{step + steps})")
         t0 = time.monotonic()
@@ -352,6 +401,9 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
             write_peak(s)
         s.results.flush_due()  # every output.flush_interval s; checkpoints and the stage's end always write
         st.chunks_done += 1
+        while st.probes_done < len(instants) and (instants[st.probes_done] / strain_rate <= st.time_mech + 0.5 * dt
+                                                  or st.remaining <= 0):
+            probe_instant(s, st, table, instants)
         due = (every and st.chunks_done % every == 0) or (
             by_strain and next_checkpoint(st.time_mech - steps * dt, ck_time) <= st.time_mech + 0.5 * dt)
         if due and st.remaining > 0:
@@ -369,6 +421,127 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
                            eps_axial=float(last["eps_axial"]), q_Pa=float(last["q_Pa"]),
                            eps_vol=float(last["eps_vol"]), steps_per_s=rate)
 
+
+
+# -- probes at chosen strains (probe.at) -------------------------------------------------------------
+
+
+def probe_strains(scene) -> list[float]:
+    """The sorted axial strains of ``probe.at`` (empty without it)."""
+    p = scene.test_params
+    return sorted(float(e) for e in p.at) if p is not None and getattr(p, "at", None) else []
+
+
+def probe_instant(s: Session, st: ShearState, table: "pd.DataFrame", instants: list[float]) -> None:
+    """Hold the shear after the chunk that reached the next strain of ``probe.at``, probe the assembly at
+    rest, give the walls their shear servos back (module docstring); one /probe_at row, the probes in
+    /probe. ``table``: the chunk's macro rows (the last one is the loading state before the hold)."""
+    import pandas as pd
+
+    from liggchem.results import one_unit  # h5py
+
+    scene, cell, dim = s.scene, s.test.cell, s.test.dim
+    p = probemod.params(scene)
+    t0 = time.monotonic()
+    k = st.probes_done
+    label = f"probe.at {k + 1}/{len(instants)} (eps_a = {instants[k]:g})"
+    sigma_ref = scene.shear.confining_stress
+    dbar = scene.cell.mean_diameter
+    force_ref = sigma_ref * cell.grain_length(scene) * dbar
+    gamma = p.damping * float(units.sphere_mass(dbar, scene.cell.density))
+    s.engine.batch(engine_probe.shear_hold_commands(cell.walls, scene.cell.density, sigma_ref, force_ref, gamma,
+                                                    p.check_every), chunk=label)
+    plan = probemod.probes(dim)
+    pst = probemod.ProbeState(step=st.step, setup=True, dt=st.dt, sigma_ref=sigma_ref)
+    s.progress.say(f"{label}: walls held, {2 * 2 * len(plan)} probes", force=True, kind="stage", stage="probe")
+    reference, ref_steps, _, rows = probemod.probe_sequence(s, pst, plan, label=label)
+    after = probemod.read_state(s, pst, label)
+    servo = _servo_in_force(s.chem.resume_intents())
+    lateral_walls = {w for w, _, _ in cell.lateral_walls(scene)}
+    s.engine.batch(engine_probe.shear_release_commands(
+        (s.run_dir / s.setup_file).read_text(), (s.run_dir / s.stage_file).read_text(),
+        [w for _, _, w in plan if w in lateral_walls], gamma, pst.step + deckmod.peak_skip_steps(s.derived),
+        intentmod.translate([servo]).commands if servo is not None else None), chunk=label)
+    probe_steps = pst.step - st.step
+    st.step, st.setup = pst.step, True
+    _, lateral_print, _ = lateral_protocol(dim)
+    st.lateral = lateral_positions(s.engine.batch([lateral_print], chunk=label)) or st.lateral
+    st.lateral_velocity = None  # at rest: a resume from a checkpoint here seeds no integral
+    probes = pd.DataFrame(rows, columns=list(probemod.COLUMNS))
+    dims = {key: float(reference[key]) for key in ("W", "D", "H") if key in reference}
+    rho = probemod.bulk_density(s.diameters, scene.cell.density, dims, s.derived.thickness)
+    moduli = probemod.analyse(probes, dim, p.strain, p.strain * p.second_factor, rho, p.linearity_tolerance)
+    sig = probemod.stresses(reference, dim)
+    volume = math.prod(dims.values()) if dim == 3 else dims["W"] * dims["H"]
+    volume0 = st.w0 * st.h0 * (st.d0 if dim == 3 and st.d0 else 1.0)
+    porosity = 1.0 - s.solid_area / volume
+    chem = s.chem.state_columns()
+    last = table.iloc[-1] if len(table) else None
+    row = {**moduli, "instant": k, "eps_axial_at": instants[k], "eps_axial": 1.0 - dims["H"] / st.h0,
+           "eps_vol": 1.0 - volume / volume0, "porosity": porosity, "void_ratio": porosity / (1.0 - porosity),
+           "coordination": float(reference["contacts"]) / s.n_grains, "sigma1_Pa": float(sig[-1]),
+           "sigma2_Pa": float(sig[1]) if dim == 3 else np.nan, "sigma3_Pa": float(sig[0]),
+           "q_Pa": float(sig[-1] - sig[0]), "q_loading_Pa": float(last["q_Pa"]) if last is not None else np.nan,
+           "time_mech_s": st.time_mech, "time_chem_s": st.time_mech * s.chem.acceleration,
+           "mean_phi": float(chem.get("mean_phi", 0.0)), "mean_xi": float(chem.get("mean_xi", 0.0)),
+           "reference_steps": ref_steps, "probe_steps": probe_steps,
+           "probe_dH": 1.0 - float(after["H"]) / dims["H"], "chunk": st.chunks_done, "step": st.step,
+           "wall_s": time.monotonic() - t0}
+    with one_unit():  # the instant's probes and its row, or none of them (a resume probes it again)
+        probemod.write_rows(s, [{**r, "instant": k} for r in rows], PROBE_ROWS, PROBE_ROW_COLUMNS, flush=False)
+        probemod.write_rows(s, [row], PROBE_AT, PROBE_AT_COLUMNS, flush=False)
+    s.results.flush()  # one publication for both tables
+    st.probes_done += 1
+    s.progress.say(f"{label}: G0 {row['G0_Pa'] / 1e6:.4g} MPa, Vs {row['Vs_m_s']:.4g} m/s, E0 "
+                   f"{row['E0_Pa'] / 1e6:.4g} MPa, nu0 {row['nu0']:.3f} at q {row['q_Pa'] / 1e6:.4g} MPa (loading "
+                   f"{row['q_loading_Pa'] / 1e6:.4g}); {probe_steps} steps", force=True, kind="stage", stage="probe")
+
+
+def probe_at_summary(run_dir: Path) -> dict[str, float]:
+    """The probe instants of a shear in its summary: how many, G0 and Vs at the first and the last."""
+    import pandas as pd
+
+    path = Path(run_dir) / PROBE_AT_CSV
+    if not path.exists():
+        return {}
+    t = pd.read_csv(path)
+    if not len(t):
+        return {}
+    first, last = t.iloc[0], t.iloc[-1]
+    return {"probe_instants": int(len(t)), "G0_first_Pa": float(first["G0_Pa"]), "G0_last_Pa": float(last["G0_Pa"]),
+            "Vs_first_m_s": float(first["Vs_m_s"]), "Vs_last_m_s": float(last["Vs_m_s"]),
+            "probe_first_eps_axial": float(first["eps_axial"]), "probe_last_eps_axial": float(last["eps_axial"]),
+            "probe_all_linear": int((t["linear"] == 1).all())}
+
+
+def probe_at_figures(macro_table: "pd.DataFrame", table: "pd.DataFrame", title: str = "") -> dict[str, Any]:
+    """The shear's q against eps_a with the probe instants marked (the relaxed q probed), and G0 and Vs
+    against eps_a, one point per instant."""
+    from matplotlib.figure import Figure  # matplotlib only when figures are drawn
+
+    if table is None or not len(table):
+        return {}
+    fig = Figure(figsize=(9.0, 3.6), dpi=120)
+    ax_q, ax_g = fig.subplots(1, 2)
+    eps = 100 * table["eps_axial"].to_numpy(float)
+    if macro_table is not None and len(macro_table):
+        ax_q.plot(100 * macro_table["eps_axial"].to_numpy(float), macro_table["q_Pa"].to_numpy(float) / 1e6, "-",
+                  lw=1, color="0.3", label="shear")
+    ax_q.plot(eps, table["q_Pa"].to_numpy(float) / 1e6, "o", ms=5, color="C0", label="probed (at rest)")
+    ax_q.set_xlabel("axial strain (%)")
+    ax_q.set_ylabel("q (MPa)")
+    ax_q.legend(fontsize=7)
+    ax_q.grid(alpha=0.3)
+    ax_g.plot(eps, table["G0_Pa"].to_numpy(float) / 1e6, "o-", ms=5, color="C0")
+    ax_g.set_xlabel("axial strain (%)")
+    ax_g.set_ylabel("G0 (MPa)", color="C0")
+    ax_g.grid(alpha=0.3)
+    twin = ax_g.twinx()
+    twin.plot(eps, table["Vs_m_s"].to_numpy(float), "s--", ms=4, color="C3")
+    twin.set_ylabel("Vs (m/s)", color="C3")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return {"probe_at": fig}
 
 
 def engine_watch(s: Session) -> BondWatch | None:
@@ -508,6 +681,8 @@ def checkpoint(s: Session, label: str) -> Manifest:
     macro_csv = run_dir / "macro.csv"
     meta = {"driver": st.to_dict(), "results_rows": s.results.table_lengths(),
             "macro_csv_bytes": macro_csv.stat().st_size if macro_csv.exists() else 0,
+            "probe_csv_bytes": {name: (run_dir / name).stat().st_size if (run_dir / name).exists() else 0
+                                for name in (PROBE_AT_CSV, PROBE_ROWS_CSV)},
             "chemistry_model": s.chem.name, "scene_name": s.scene.name, "liggchem_version": __version__,
             "contact_keywords": s.contact_keywords}
     manifest = ckpt.write(run_dir, index, st.step, meta, s.chem.get_state())
@@ -561,6 +736,7 @@ def summarise(run_dir: Path, scene, results, finished: bool) -> dict[str, float]
     table = macro.read_macro_csv(path)
     summary = macro.summary(table, scene.shear.confining_stress)
     summary["finished"] = int(finished)
+    summary.update(probe_at_summary(run_dir))
     results.set_attrs(summary, group="summary")
     return summary
 
@@ -575,12 +751,18 @@ class ShearStage(Stage):
     table: ClassVar[str] = "macro"
     deck_file: ClassVar[str] = deckmod.SHEAR
     bond_watch: ClassVar[bool] = True
+    tables: ClassVar[dict[str, tuple[str, ...]]] = TABLES
 
     def check_scene(self, scene, test) -> None:
         if scene.shear.intermediate_stress is not None and test.dim != 3:
             raise SceneError("shear.intermediate_stress", scene.shear.intermediate_stress,
                              f"no value with cell.test = '{test.name}' (a 3D input: set cell.test to a test type of "
                              f"the 3D cuboid, {testtypes.of_dim(3)})")
+        at = probe_strains(scene)
+        end = scene.shear.axial_strain_end
+        if at and (at[0] <= 0 or at[-1] > end * (1.0 + 1e-12)):
+            raise SceneError("probe.at", list(scene.test_params.at), f"axial strains of the shear (fractions, as "
+                             f"shear.axial_strain_end) above 0 and at most shear.axial_strain_end = {end:g}")
 
     def templates(self, cell: Cell) -> dict[str, str]:
         return {deckmod.SHEAR: cell.second_templates["shear"], deckmod.MAIN: "main.in.j2"}
@@ -615,7 +797,8 @@ class ShearStage(Stage):
                     + intentmod.translate(intents).commands
                     + [*ops.timestep(st.dt), *lateral_protocol(test.dim)[0]])
         seed = servo_seed(derived, st, _servo_in_force(intents), test.cell.lateral_walls(scene)) if seed_servo else None
-        return ResumePlan(state=st, cut={"macro.csv": meta["macro_csv_bytes"], deckmod.SHEAR_SAMPLES: st.offset},
+        return ResumePlan(state=st, cut={"macro.csv": meta["macro_csv_bytes"], deckmod.SHEAR_SAMPLES: st.offset,
+                                         **meta.get("probe_csv_bytes", {})},
                           commands=commands, setup_file=st.setup_file, stage_file=st.shear_file,
                           step=st.step, ctx_dims=(st.step0, st.h0, st.w0, st.d0), extra={"seed": seed},
                           resumes=st.resumes,
@@ -643,7 +826,12 @@ class ShearStage(Stage):
         return [f"peak q {sh['peak_q_Pa'] / 1e6:.4f} MPa at eps_a {100 * sh['eps_axial_at_peak']:.2f}% "
                 f"(mobilised friction angle {sh['friction_angle_deg']:.1f} deg); final q {sh['final_q_Pa'] / 1e6:.4f} "
                 f"MPa, eps_v {100 * sh['final_eps_vol']:.3f}%; sigma3 worst deviation "
-                f"{100 * sh['worst_sigma3_deviation']:.2f}%"]
+                f"{100 * sh['worst_sigma3_deviation']:.2f}%"] + (
+            [f"probe.at: {sh['probe_instants']} instant(s); G0 {sh['G0_first_Pa'] / 1e6:.4g} MPa (eps_a "
+             f"{100 * sh['probe_first_eps_axial']:.3g}%) -> {sh['G0_last_Pa'] / 1e6:.4g} MPa (eps_a "
+             f"{100 * sh['probe_last_eps_axial']:.3g}%); Vs {sh['Vs_first_m_s']:.4g} -> {sh['Vs_last_m_s']:.4g} m/s"
+             f"{'' if sh['probe_all_linear'] else ' (not every instant linear within probe.linearity_tolerance)'}"]
+            if sh.get("probe_instants") else [])
 
     def describe(self, run) -> str:
         table = run.macro
@@ -656,4 +844,6 @@ class ShearStage(Stage):
         from liggchem.plots import macro_figures  # matplotlib only when figures are drawn
 
         panels = [(c["name"], c["plot"], c["description"]) for c in run.model_columns if c.get("plot")]
-        return macro_figures(run.macro, title=title, panels=panels)
+        figures = macro_figures(run.macro, title=title, panels=panels)
+        figures.update(probe_at_figures(run.macro, run.probe_at, title=title))
+        return figures
