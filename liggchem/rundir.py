@@ -268,9 +268,10 @@ class Run:
 
     @property
     def probe_at(self) -> pd.DataFrame:
-        """The small-strain probes of an oedometer test at the chemical times ``probe.at``, one row per
-        instant: t_chem_s, eps_a, mean_phi, void_ratio, G0_Pa, E0_Pa, M0_Pa, nu0, Vs_m_s, Vp_m_s, the
-        linearity ratios ... (docs/smallstrain.md); empty when the run probed nothing. Every probe:
+        """The small-strain probes of ``probe.at``, one row per instant: of an oedometer test at chemical
+        times (t_chem_s, eps_a, mean_phi, void_ratio, ...), of a shear at axial strains (eps_axial_at,
+        eps_axial, q_Pa, q_loading_Pa, ...); then G0_Pa, E0_Pa, M0_Pa, nu0, Vs_m_s, Vp_m_s, the linearity
+        ratios ... (docs/smallstrain.md); empty when the run probed nothing. Every probe:
         ``run.stage_table("probe")``."""
         return self.stage_table("probe_at")
 

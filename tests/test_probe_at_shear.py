@@ -26,6 +26,7 @@ import pytest
 from conftest import HAVE_LIGGGHTS, assert_run_refused, kill_run, needs_liggghts, small_scene_overrides
 from liggchem import checkpoints as ckpt
 from liggchem import macro
+from liggchem.testtypes.shear import probe_at_figures
 import liggchem as lc
 
 SLOW_FIXTURES = ("pair", "killed")
@@ -94,7 +95,7 @@ def test_probes_land_on_the_listed_strains_and_leave_the_shear_curve_close(pair)
     # the summary, its line and the figure
     summary = probed.summary
     assert summary["probe_instants"] == 3 and summary["G0_last_Pa"] == pytest.approx(at["G0_Pa"].iloc[-1], rel=1e-9)
-    assert "probe_at" in probed.plot() and "probe_at" not in plain.plot() and len(plain.probe_at) == 0
+    assert "probe_at" in probed.plot() and len(plain.probe_at) == 0 and probe_at_figures(plain.macro, plain.probe_at) == {}
 
 
 @pytest.mark.slow

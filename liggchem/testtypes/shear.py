@@ -403,7 +403,10 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
         st.chunks_done += 1
         while st.probes_done < len(instants) and (instants[st.probes_done] / strain_rate <= st.time_mech + 0.5 * dt
                                                   or st.remaining <= 0):
+            probe_step, probe_wall = st.step, time.monotonic()
             probe_instant(s, st, table, instants)
+            step_wall0 += st.step - probe_step  # the shear's speed and ETA leave the probes out
+            shear_wall0 += time.monotonic() - probe_wall
         due = (every and st.chunks_done % every == 0) or (
             by_strain and next_checkpoint(st.time_mech - steps * dt, ck_time) <= st.time_mech + 0.5 * dt)
         if due and st.remaining > 0:
