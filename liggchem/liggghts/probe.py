@@ -113,17 +113,28 @@ PAUSED_PEAK = 10**18
 
 
 def shear_hold_commands(walls, density: float, sigma_ref: float, force_ref: float, damping_gamma: float,
-                        thermo_every: int) -> list[str]:
+                        thermo_every: int, define: bool = True) -> list[str]:
     """A probe instant of a shear begins: no shear samples, the running peak of q paused, every wall held,
-    the probe's rest measures (:func:`setup_commands`, relative to ``sigma_ref``) and damping."""
-    return ["unfix           sample", f"variable        lgc_pk_from equal {PAUSED_PEAK}", *hold_commands(walls),
-            *setup_commands(walls, density, sigma_ref, force_ref, damping_gamma, thermo_every)]
+    the probe's rest measures (relative to ``sigma_ref``, as :func:`setup_commands`'s; ``define``: their
+    variables and compute are defined, once per engine session: they stay defined after the instant) in
+    thermo, and the probe's damping."""
+    out = ["unfix           sample", f"variable        lgc_pk_from equal {PAUSED_PEAK}", *hold_commands(walls)]
+    if define:
+        out += ["variable        lgc_pb_fmag atom sqrt(fx*fx+fy*fy+fz*fz)",
+                f"compute         {REST_COMPUTE} all reduce ave v_lgc_pb_fmag",
+                f"variable        lgc_pb_ke equal v_vrms*v_vrms*{density:.10g}/{sigma_ref:.10g}",
+                f"variable        lgc_pb_fub equal c_{REST_COMPUTE}/{force_ref:.10g}"]
+    out += ["thermo_style    custom step atoms c_ke" + "".join(f" v_s_{w}" for w in walls) + f" c_cn_sum c_{REST_COMPUTE}",
+            f"thermo          {int(thermo_every)}"]
+    if damping_gamma > 0:
+        out.append(f"fix             {CREEP_DAMPING_FIX} all viscous {damping_gamma:.10g}")
+    return out
 
 
 def shear_release_commands(setup_text: str, shear_text: str, moved_lateral, damping_gamma: float,
                            peak_from: int, servo: list[str] | None = None) -> list[str]:
     """A probe instant of a shear ends: the set-up deck's thermo settings and the shear deck's thermo
-    interval back, the probe's compute and damping gone, the moved lateral walls (``moved_lateral``)
+    interval back, the probe's damping gone (its rest measures stay defined, unused), the moved lateral walls (``moved_lateral``)
     back on their stage-1 target variable, every servo line of the shear deck re-issued (the platens'
     speed, the lateral gains and caps), ``servo`` (a model's lateral servo in force, its commands) after
     them, the sample fix again (appending to its file) and the running peak of q from step ``peak_from``."""
@@ -137,7 +148,7 @@ def shear_release_commands(setup_text: str, shear_text: str, moved_lateral, damp
         raise ValueError("the session's decks have no thermo_style or no sample fix: not liggchem shear decks")
     head, sep, rest = sample[-1].partition(" file ")
     fix_sample = f"{head} append {rest.split()[0]} screen no title none"
-    out = [*thermo, *interval, f"uncompute       {REST_COMPUTE}"]
+    out = [*thermo, *interval]
     if damping_gamma > 0:
         out.append(f"unfix           {CREEP_DAMPING_FIX}")
     out += [f"fix_modify      {w} servo/target_val v_{WALL_TARGET[w]}" for w in moved_lateral]

@@ -43,6 +43,7 @@ import dataclasses
 import json
 import math
 import time
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -311,6 +312,7 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
     _, lateral_print, _ = lateral_protocol(s.test.dim)
     instants = probe_strains(scene)
     strain_rate = s.derived.strain_rate  # the platens close at it: eps_a = strain_rate time_mech
+    q_loading = float("nan")  # q of the last sample (a chunk cut for a probe may end before its first)
     if st.chunks_done == 0:
         s.progress.say(f"shear: {st.remaining} steps in {st.n_chunks} chunks to eps_a = "
                        f"{scene.shear.axial_strain_end:g}" + (f", probed at eps_a = {', '.join(f'{e:g}' for e in instants)}"
@@ -369,6 +371,8 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
         st.remaining -= steps
         rows, st.offset = macro.read_samples(s.run_dir / deckmod.SHEAR_SAMPLES, st.offset, s.layout.sample_columns)
         table = write_macro_rows(s, rows, state, step - steps, st.time_mech - steps * dt, dt)
+        if len(table):
+            q_loading = float(table["q_Pa"].iloc[-1])
         data = chunkdata.read(s.run_dir, request, s.contact_keywords, step)
         update = s.chem.after_chunk(s.ctx, data, steps * dt)
         s.flush_record()
@@ -404,7 +408,7 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
         while st.probes_done < len(instants) and (instants[st.probes_done] / strain_rate <= st.time_mech + 0.5 * dt
                                                   or st.remaining <= 0):
             probe_step, probe_wall = st.step, time.monotonic()
-            probe_instant(s, st, table, instants)
+            probe_instant(s, st, q_loading, instants)
             step_wall0 += st.step - probe_step  # the shear's speed and ETA leave the probes out
             shear_wall0 += time.monotonic() - probe_wall
         due = (every and st.chunks_done % every == 0) or (
@@ -429,16 +433,21 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
 # -- probes at chosen strains (probe.at) -------------------------------------------------------------
 
 
+_PROBING_ENGINES: dict[int, weakref.ref] = {}
+"""The engine sessions that have the probe's rest measures defined (:func:`probe_instant`): id -> a weak
+reference (an Engine is not hashable; the reference tells a live session from a new one at the same id)."""
+
+
 def probe_strains(scene) -> list[float]:
     """The sorted axial strains of ``probe.at`` (empty without it)."""
     p = scene.test_params
     return sorted(float(e) for e in p.at) if p is not None and getattr(p, "at", None) else []
 
 
-def probe_instant(s: Session, st: ShearState, table: "pd.DataFrame", instants: list[float]) -> None:
+def probe_instant(s: Session, st: ShearState, q_loading: float, instants: list[float]) -> None:
     """Hold the shear after the chunk that reached the next strain of ``probe.at``, probe the assembly at
     rest, give the walls their shear servos back (module docstring); one /probe_at row, the probes in
-    /probe. ``table``: the chunk's macro rows (the last one is the loading state before the hold)."""
+    /probe. ``q_loading``: q of the last sample before the hold (Pa)."""
     import pandas as pd
 
     from liggchem.results import one_unit  # h5py
@@ -452,8 +461,11 @@ def probe_instant(s: Session, st: ShearState, table: "pd.DataFrame", instants: l
     dbar = scene.cell.mean_diameter
     force_ref = sigma_ref * cell.grain_length(scene) * dbar
     gamma = p.damping * float(units.sphere_mass(dbar, scene.cell.density))
+    known = _PROBING_ENGINES.get(id(s.engine))
+    define = known is None or known() is not s.engine  # the rest measures, once per engine session
     s.engine.batch(engine_probe.shear_hold_commands(cell.walls, scene.cell.density, sigma_ref, force_ref, gamma,
-                                                    p.check_every), chunk=label)
+                                                    p.check_every, define), chunk=label)
+    _PROBING_ENGINES[id(s.engine)] = weakref.ref(s.engine)
     plan = probemod.probes(dim)
     pst = probemod.ProbeState(step=st.step, setup=True, dt=st.dt, sigma_ref=sigma_ref)
     s.progress.say(f"{label}: walls held, {2 * 2 * len(plan)} probes", force=True, kind="stage", stage="probe")
@@ -479,12 +491,11 @@ def probe_instant(s: Session, st: ShearState, table: "pd.DataFrame", instants: l
     volume0 = st.w0 * st.h0 * (st.d0 if dim == 3 and st.d0 else 1.0)
     porosity = 1.0 - s.solid_area / volume
     chem = s.chem.state_columns()
-    last = table.iloc[-1] if len(table) else None
     row = {**moduli, "instant": k, "eps_axial_at": instants[k], "eps_axial": 1.0 - dims["H"] / st.h0,
            "eps_vol": 1.0 - volume / volume0, "porosity": porosity, "void_ratio": porosity / (1.0 - porosity),
            "coordination": float(reference["contacts"]) / s.n_grains, "sigma1_Pa": float(sig[-1]),
            "sigma2_Pa": float(sig[1]) if dim == 3 else np.nan, "sigma3_Pa": float(sig[0]),
-           "q_Pa": float(sig[-1] - sig[0]), "q_loading_Pa": float(last["q_Pa"]) if last is not None else np.nan,
+           "q_Pa": float(sig[-1] - sig[0]), "q_loading_Pa": q_loading,
            "time_mech_s": st.time_mech, "time_chem_s": st.time_mech * s.chem.acceleration,
            "mean_phi": float(chem.get("mean_phi", 0.0)), "mean_xi": float(chem.get("mean_xi", 0.0)),
            "reference_steps": ref_steps, "probe_steps": probe_steps,
