@@ -1,14 +1,15 @@
 """probe.at in the shear tests: the biaxial shear stops at listed axial strains, holds its walls, probes
 the assembly at rest (small-strain G0, E0, nu0, Vs) and shears on from there. Real LIGGGHTS on a
-100-grain monolayer (tests/conftest.py small_scene_overrides, to 2 % axial strain, checkpoints at 1 %
-strain), the probes' own settings shortened (moves of 300 steps, rest checks every 200, damping 5e4 1/s,
+70-grain monolayer (tests/conftest.py small_scene_overrides, to 2 % axial strain, checkpoints at 1 %
+strain) with calcite dissolution (3e6 s over the shear, 4 classes: grains re-typed every chunk, which the
+probes must survive), the probes' own settings shortened (moves of 300 steps, rest checks every 200, damping 5e4 1/s,
 a rest stress change of 1e-5 sigma3).
 
-Measured on this cell (one machine): G0 129 MPa at 0.2 % strain, 59 MPa at 1.5 % (past the peak of q at
-1.13 %); q relaxes at held walls by 3 % to 16 % of its loading value; the shear with probes within 5.8 %
-of max q of the same run without, eps_v within 1.3 % of the axial strain, its peak 5.7 % higher (the
-reload after the probe at the peak); a run killed with SIGKILL after a probe row written after
-its last checkpoint resumes to the uninterrupted run's probe table (docs/smallstrain.md, "probe.at").
+Measured on this cell (one machine): G0 122.5 MPa at 0.2 % strain, 59.2 and 55.2 MPa at 1.1 and 1.5 %
+(past the peak of q at 0.6 %); q relaxes at held walls below its loading value; the shear with probes
+within 5.2 % of max q of the same run without (mean 0.9 %), eps_v within 0.75 % of the axial strain, its
+peak within 0.4 %; a run killed with SIGKILL after a probe row written after its last checkpoint resumes
+to the uninterrupted run's probe table, G0 within 0.01 % (docs/smallstrain.md, "Probing during a shear").
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ END = 0.02
 AT = [0.002, 0.011, 0.015]
 """Before the peak of q (at 0.61 %, measured) and twice past it; the second after the checkpoint at 1 %."""
 BASE = small_scene_overrides(n=N, strain=END) + [
-    "output.checkpoint_strain=0.01", "probe.move_steps=300", "probe.check_every=200", "probe.damping=5e4",
+    'chemistry.model="dissolution"', 'dissolution.mineral="calcite"', "dissolution.chemical_duration=3e6",
+    "numerics.n_classes=4", "output.checkpoint_strain=0.01", "probe.move_steps=300", "probe.check_every=200", "probe.damping=5e4",
     "probe.rest_stress_change=1e-5"]
 """Every probe runs a multiple of output.sample_every (100) steps, so the shear's samples after a probe fall
 on the strains of the run without probes and the two curves compare row by row."""
@@ -76,20 +78,28 @@ def test_probes_land_on_the_listed_strains_and_leave_the_shear_curve_close(pair)
     assert rows.groupby("instant").size().tolist() == [8, 8, 8] and (rows["at_rest"] == 1).all()
     assert (at["unrelaxed"] == 0).all() and (at["linear"] == 1).all()
     assert (at["probe_dH"].abs() < 1e-9).all()  # the held walls come back where they were
+    # chemistry advances with the shear's mechanical time, not during the probes: Phi grows from instant to
+    # instant as time_chem does, and each row has the state of its strain
+    assert np.all(np.diff(at["mean_phi"]) > 0) and np.all(np.diff(at["time_chem_s"]) > 0)
+    assert np.allclose(at["time_chem_s"] / at["eps_axial"], at["time_chem_s"].iloc[-1] / at["eps_axial"].iloc[-1],
+                       rtol=1e-3)
     # the probed run's samples: the plain run's strains (module docstring), its rows up to the first probe
     # the same, bit for bit (the probe starts after them)
     assert len(a) == len(b) and np.allclose(a["eps_axial"], b["eps_axial"], rtol=0, atol=1e-12)
     before = b["eps_axial"].to_numpy() <= at["eps_axial"].iloc[0]
     assert before.sum() >= 3 and a[before].drop(columns="time_mech_s").equals(b[before].drop(columns="time_mech_s"))
     assert np.allclose(a["time_mech_s"], b["time_mech_s"], rtol=1e-9, atol=0)  # probe steps are no shear time
-    # after a probe the assembly starts again from rest. Measured: q within 5.8 % of max q, eps_v within 1.3 % of
-    # the axial strain; the reload after the probe at the peak (1.1 %) climbs 5.7 % above the plain run's peak (a
-    # packing relaxed at held walls is stronger for a while). Bounds 12 %, 3 %, 12 %
+    # after a probe the assembly starts again from rest. Measured: q within 5.2 % of max q, eps_v within 0.75 % of
+    # the axial strain, the peak within 0.4 %; bounds 12 %, 3 %, and -3 % to +12 % for the peak (on a 100-grain
+    # cell whose peak coincided with an instant the reload climbed 5.7 % above the plain run's: a packing relaxed
+    # at held walls is stronger for a while)
     dq = np.abs(a["q_Pa"].to_numpy() - b["q_Pa"].to_numpy()) / b["q_Pa"].abs().max()
     dv = np.abs(a["eps_vol"].to_numpy() - b["eps_vol"].to_numpy()) / END
     print(f"\nprobe.at on the shear: max|dq|/max q {100 * dq.max():.2f} %, mean {100 * dq.mean():.2f} %, "
           f"max|d eps_v|/eps_end {100 * dv.max():.2f} %; peak q {probed.summary['peak_q_Pa']:.6g} vs "
-          f"{plain.summary['peak_q_Pa']:.6g} Pa; G0 {', '.join(f'{g / 1e6:.4g}' for g in at['G0_Pa'])} MPa")
+          f"{plain.summary['peak_q_Pa']:.6g} Pa; G0 {', '.join(f'{g / 1e6:.4g}' for g in at['G0_Pa'])} MPa; "
+          f"q at rest / loading {', '.join(f'{r:.3f}' for r in at['q_Pa'] / at['q_loading_Pa'])}; mean Phi "
+          f"{', '.join(f'{v:.4f}' for v in at['mean_phi'])}; signs within {100 * at['sign_deviation_max'].max():.3f} %")
     assert dq.max() < 0.12 and dv.max() < 0.03
     assert 0.97 < probed.summary["peak_q_Pa"] / plain.summary["peak_q_Pa"] < 1.12
     # the summary, its line and the figure
@@ -111,8 +121,7 @@ def test_a_sheared_dilated_packing_is_softer_and_relaxes_at_held_walls(pair):
     assert g0[2] < 0.75 * g0[0] and at["eps_vol"].iloc[2] < at["eps_vol"].iloc[0]
     assert at["coordination"].iloc[2] < at["coordination"].iloc[0]
     assert np.all(np.isfinite(at["Vs_m_s"])) and at["Vs_m_s"].iloc[2] < at["Vs_m_s"].iloc[0]
-    # with its walls held, the loaded assembly relaxes: q at rest below the loading value (measured 4 % and
-    # 15 % lower), still deviatoric
+    # with its walls held, the loaded assembly relaxes: q at rest below the loading value, still deviatoric
     assert np.all(q < q_load) and np.all(q > 0.5 * q_load)
     assert (at["E0_Pa"] > at["G0_Pa"]).all() and ((at["nu0"] > 0) & (at["nu0"] < 1)).all()
     assert (at["G0_Pa"] > 1e7).all() and (at["G0_Pa"] < 1e9).all()
