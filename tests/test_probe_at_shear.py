@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import HAVE_LIGGGHTS, assert_run_refused, kill_run, needs_liggghts, small_scene_overrides
+from conftest import HAVE_LIGGGHTS, kill_run, needs_liggghts, small_scene_overrides
 from liggchem import checkpoints as ckpt
 from liggchem import macro
 from liggchem.testtypes.shear import probe_at_figures
@@ -202,7 +202,7 @@ def test_killed_during_the_probes_resumes_to_the_uninterrupted_probe_table(pair,
 # -- the scene: no engine ---------------------------------------------------------------------------------
 
 
-def test_probe_at_on_a_shear_is_validated_before_anything_is_written(tmp_path):
+def test_probe_at_on_a_shear_is_validated_before_anything_is_written():
     sc = lc.Scene.load("default", set=["probe.at=[0.02, 0.001]"])
     assert sc.test_params.at == [0.02, 0.001]
     assert lc.Scene.load("default").test_params.at == []  # no probe.at: nothing probed
@@ -222,4 +222,35 @@ def test_probe_at_on_a_shear_is_validated_before_anything_is_written(tmp_path):
         with pytest.raises(lc.SceneError, match=r"probe\.at") as info:
             lc.Scene.load(name, set=[value])
         assert allowed in str(info.value) and "\n" not in str(info.value), (name, value)
-    assert_run_refused(tmp_path, "default", "probe.at=[0.5]", "probe.at")  # the command line: one line, exit 2
+    # (the command line turns the same SceneError into one line and exit 2: tests/test_probe_at.py runs it)
+
+
+@pytest.mark.parametrize("name", ["default", "triaxial_3d"])
+def test_the_shear_deck_is_given_back_whole_after_an_instant(name):
+    """What an instant's end sends, on the decks a run renders (2D and 3D): every wall driven again at a
+    speed of its shear (none left held), the moved lateral walls on their stage-1 target variable, the
+    sample fix appending to its file with the deck's own line, the set-up deck's thermo settings."""
+    from liggchem.api import deck_of
+    from liggchem.liggghts import deck as deckmod
+    from liggchem.liggghts import probe as engine_probe
+    from liggchem.testtypes import probe as probemod
+
+    scene = lc.Scene.load(name, set=["probe.at=[0.01]", *(["cell.n_grains=150", "cell.void_ratio=1.0"]
+                                                          if name == "triaxial_3d" else ["cell.n_grains=60"])])
+    files = deck_of(scene).files
+    setup, shear = files[deckmod.SETUP], files[deckmod.SHEAR]
+    test = scene.testtype
+    moved = [w for _, _, w in probemod.probes(test.dim) if w not in ("top", "bottom")]
+    held = engine_probe.shear_hold_commands(test.cell.walls, 2650.0, 1e6, 1.0, 0.0, 200)
+    out = engine_probe.shear_release_commands(setup, shear, moved, 0.0, 12345)
+    caps = {line.split()[1]: line.split()[3] for line in out if line.split()[2:3] == ["servo/vel_max"]}
+    assert set(caps) == set(test.cell.walls) and not any(v == f"{engine_probe.HELD_SPEED:g}" for v in caps.values())
+    assert all(f"fix_modify      {w} servo/vel_max {engine_probe.HELD_SPEED:g}" in held for w in test.cell.walls)
+    targets = {line.split()[1]: line.split()[3] for line in out if line.split()[2:3] == ["servo/target_val"]}
+    assert {w: targets[w] for w in moved} == {"right": "v_F_lat", **({"back": "v_F_mid"} if test.dim == 3 else {})}
+    assert targets["top"] == targets["bottom"] == "1e12"  # the platens' unreachable target (shear deck)
+    sample = [line for line in shear.splitlines() if line.startswith("fix             sample")][0]
+    again = [line for line in out if line.startswith("fix             sample")]
+    assert len(again) == 1 and again[0].startswith(sample.partition(" file ")[0] + " append shear_samples.txt")
+    assert "unfix           sample" in held and out[-1].endswith("lgc_pk_from equal 12345")
+    assert [line for line in setup.splitlines() if line.startswith("thermo_style")][0] in out
