@@ -78,7 +78,9 @@ def test_3d_run_at_1MPa_gives_a_plausible_coordination_with_its_wall_contacts(tm
     import liggchem as lc
 
     scene = lc.Scene.load("triaxial_3d", set={"cell.n_grains": 300, "output.atoms_every": 1, "output.plots": False,
-                                              "shear.axial_strain_end": 0.0005, "shear.chunk_steps": 400})
+                                              "shear.axial_strain_end": 0.0005, "shear.chunk_steps": 400,
+                                              # stage 1 to a tenfold looser rest: the subject is the analysis
+                                              "consolidation.rest_ratio": 1e-3, "consolidation.check_every": 1000})
     run = lc.run(scene, tmp_path / "run")
     assert run.status == "finished" and run.consolidation is not None
     setup = (run.path / "in.setup").read_text()
