@@ -94,9 +94,9 @@ def test_creep_deck_holds_lateral_walls_and_bottom_and_loads_the_top(test, fixed
     from liggchem import testtypes
     from liggchem.liggghts import deck as dk
 
-    sets = ["cell.n_grains=300", f"cell.test='{test}'", "creep.vertical_stress=2e6"]
+    sets = ["cell.n_grains=100", f"cell.test='{test}'", "creep.vertical_stress=2e6"]  # a deck, no engine: few grains
     if test == "oedometer_3d":
-        sets.append("cell.void_ratio=0.85")
+        sets.append("cell.void_ratio=1.0")
     scene = lc.Scene.load("oedometer", set=sets)
     deck = testtypes.deck(scene)
     assert dk.CREEP in deck.files and dk.SHEAR not in deck.files
