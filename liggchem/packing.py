@@ -28,6 +28,7 @@ Both stop when the penalty is exactly zero; the generators then check the smalle
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -41,14 +42,28 @@ density without overlap-free states it stalls at once, while the densest cells t
 allows converge in ~5,000 sweeps in all (2500 grains at the 2D void ratio 0.25)."""
 
 
+RECENT = 8
+"""Relaxations a process keeps (:func:`relax`): a scene rendered and then run, or several scenes or runs on
+one cell in a notebook or a sweep, generate the same specimen again; the rearrangement is deterministic
+(module docstring), so its result for the same input is reused instead of recomputed (0.3 s for the
+2500-grain paper cell, 1.4 s for a 2000-grain cuboid). A few hundred kB at 10,000 grains."""
+_recent: dict[bytes, np.ndarray] = {}
+
+
 def relax(x0: np.ndarray, radii: np.ndarray, sizes: np.ndarray, gap: float, method: str = "rearrange"
           ) -> np.ndarray:
     """Centres ``x0`` (n, dim) moved so that no two grains of ``radii`` overlap within 2 ``gap``
     and every grain lies inside the box [0, sizes[a]] along each axis a with 2 ``gap`` to spare
-    (the last state reached when that fails: the caller checks)."""
+    (the last state reached when that fails: the caller checks). A new array on every call."""
     if method == "rearrange":
-        return _rearrange(np.array(x0, dtype=float), np.asarray(radii, dtype=float),
-                          np.asarray(sizes, dtype=float), float(gap))
+        x0, radii, sizes = (np.ascontiguousarray(a, dtype=float) for a in (x0, radii, sizes))
+        key = hashlib.sha256(b"".join([str(x0.shape).encode(), x0.tobytes(), radii.tobytes(), sizes.tobytes(),
+                                       np.float64(gap).tobytes()])).digest()
+        if key not in _recent:
+            while len(_recent) >= RECENT:
+                _recent.pop(next(iter(_recent)))  # the oldest
+            _recent[key] = _rearrange(x0.copy(), radii, sizes, float(gap))
+        return _recent[key].copy()
     if method == "lbfgs":
         dim = x0.shape[1]
         return _lbfgs(np.array(x0, dtype=float), np.asarray(radii, dtype=float), np.asarray(sizes, dtype=float),

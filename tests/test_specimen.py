@@ -29,6 +29,21 @@ def test_same_seed_same_specimen_other_seed_differs():
     assert not np.allclose(a.diameters, c.diameters)
 
 
+def test_a_repeated_generation_is_the_same_specimen_in_arrays_of_its_own():
+    """The relaxation's result is reused within a process (liggchem.packing.RECENT): the same bits, never
+    the same array, and a bounded number kept."""
+    from liggchem import packing
+
+    first = generate(200, 1e-3, 1.5e-3, 0.54, seed=7)
+    again = generate(200, 1e-3, 1.5e-3, 0.54, seed=7)
+    assert np.array_equal(first.positions, again.positions) and first.positions is not again.positions
+    again.positions[0, 0] = -1.0  # a caller that edits its copy changes nobody else's
+    assert generate(200, 1e-3, 1.5e-3, 0.54, seed=7).positions[0, 0] == first.positions[0, 0] > 0
+    for seed in range(packing.RECENT + 2):
+        generate(40, 1e-3, 1.5e-3, 0.54, seed=seed)
+    assert len(packing._recent) == packing.RECENT
+
+
 @pytest.mark.slow
 def test_unreachable_density_is_refused():
     with pytest.raises(SceneError, match="cell.void_ratio"):
