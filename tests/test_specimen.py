@@ -47,7 +47,7 @@ def test_a_repeated_generation_is_the_same_specimen_in_arrays_of_its_own():
 @pytest.mark.slow
 def test_unreachable_density_is_refused():
     with pytest.raises(SceneError, match="cell.void_ratio"):
-        generate(300, 1e-3, 1e-3, 0.05, seed=12345)
+        generate(100, 1e-3, 1e-3, 0.05, seed=12345)
 
 
 def test_cell_narrower_than_a_grain_is_refused():
