@@ -1,6 +1,6 @@
 """MICP in the 3D triaxial cell: bonds of section pi R_b^2 between spheres in a cuboid (real LIGGGHTS).
 
-One consolidated 300-grain cuboid (1 MPa, stored once) sheared true-triaxially (sigma2 = 1.5 sigma3)
+One consolidated 200-grain cuboid (1 MPa, stored once) sheared true-triaxially (sigma2 = 1.5 sigma3)
 untreated and treated (the paper preset with 3D strengths low enough to break within 0.6 % strain);
 the treated run checkpoints, and a copy of it is killed (SIGKILL) after a checkpoint that follows
 its first breaks, and resumed. The runs go one after the other (one engine at a time).
@@ -28,7 +28,7 @@ SLOW_FIXTURES = ("cells",)
 """Module fixtures that run the engine for longer than a few seconds: their tests are slow (conftest.py)."""
 
 SIGMA3, SIGMA2 = 1e6, 1.5e6
-CELL = ["cell.n_grains=300", "cell.void_ratio=0.9", "consolidation.rest_ratio=1e-3", "consolidation.check_every=1000", "output.sample_every=100", "output.sample_strain=0",
+CELL = ["cell.n_grains=200", "cell.void_ratio=0.9", "consolidation.rest_ratio=1e-3", "consolidation.check_every=1000", "output.sample_every=100", "output.sample_strain=0",
         "output.min_samples=0", "output.plots=false", f"shear.intermediate_stress={SIGMA2:g}",
         "shear.axial_strain_end=0.006", "shear.chunk_steps=400"]
 MICP = ['chemistry.model="micp"', 'micp.preset="paper"', "micp.chemical_duration=0", "micp.settle_steps=500",
@@ -195,7 +195,7 @@ def test_bonds_break_under_shear_and_the_cemented_peak_exceeds_the_untreated(cel
     assert np.all(ratio[mode > 0] >= 1.0)  # broken only over their strength on pi R_b^2
     assert untreated.macro["bonds_intact"].max() == 0
     peak_t, peak_u = m["q_Pa"].max(), untreated.macro["q_Pa"].max()
-    print(f"\n3D MICP, 300 grains: peak q treated {peak_t / 1e6:.3f} MPa, untreated {peak_u / 1e6:.3f} MPa; bonds "
+    print(f"\n3D MICP, 200 grains: peak q treated {peak_t / 1e6:.3f} MPa, untreated {peak_u / 1e6:.3f} MPa; bonds "
           f"{m['bonds_intact'].iloc[0]} -> {m['bonds_intact'].iloc[-1]}")
     assert peak_t > 1.2 * peak_u
 
