@@ -191,7 +191,7 @@ def test_array_task_runs_its_point_and_local_sweep_runs_all(swept, tmp_path):
     # the local run of the same sweep: every point, in parallel
     out = tmp_path / "local"
     proc = subprocess.run([sys.executable, "-m", "liggchem", "run", str(swept), "--out", str(out),
-                           "--jobs", "2", "--set", "shear.axial_strain_end=0.002"],
+                           "--jobs", "2", "--set", "shear.axial_strain_end=0.002", "--set", "cell.n_grains=40"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in out.glob("point-*") if p.is_dir()) == [f"point-{i:03d}" for i in range(6)]
