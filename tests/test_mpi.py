@@ -56,7 +56,8 @@ MICP = (small_scene_overrides(n=150, strain=0.008) + LOW_STRESS
            "micp.chemical_duration=0", "micp.settle_steps=500", 'micp.preset="paper"', "micp.tensile_strength=2e5",
            "micp.shear_strength=2e5", "micp.bond_watch=false"])
 """MICP on 1 and 2 ranks with the same chunks: without the bond watch ('auto' runs it on one rank only)."""
-CASES = {"calcite": BASE + SCENES["calcite"], "micp": MICP}
+CASES = {"calcite": BASE + SCENES["calcite"] + ["shear.axial_strain_end=0.01"], "micp": MICP}
+"""The calcite case to 1 % (test_checkpoint's goes to 2 %): the comparison window ends before 1 %."""
 
 
 def _resume(run_dir, ranks):
