@@ -249,7 +249,8 @@ def test_run_killed_mid_shear_is_readable(tmp_path):
 @needs_liggghts
 def test_hand_run_deck_gives_macro_from_samples_without_writing(tmp_path):
     scene = lc.Scene.load("default", set={"cell.n_grains": 100, "shear.axial_strain_end": 0.004,
-                                          "output.sample_every": 100, "consolidation.check_every": 1000})
+                                          "output.sample_every": 100, "consolidation.check_every": 1000,
+                                          "consolidation.rest_ratio": 1e-3})  # the subject: the hand run's outputs
     lc.render(scene, tmp_path)
     proc = subprocess.run(["liggghts", "-in", "in.liggchem", "-log", "none"], cwd=tmp_path,
                           capture_output=True, text=True, timeout=300)
