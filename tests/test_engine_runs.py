@@ -204,7 +204,7 @@ def test_ctrl_c_stops_engine_and_keeps_results(tmp_path, sig, code, stage1_store
 @pytest.mark.slow
 def test_cli_run_with_relative_out_dir(tmp_path):
     args = [sys.executable, "-m", "liggchem", "run", "--quiet", "--out", "rel/run"]
-    for o in small_scene_overrides(n=60, strain=0.005):
+    for o in small_scene_overrides(n=80, strain=0.005):
         args += ["--set", o]
     proc = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr

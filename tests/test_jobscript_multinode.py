@@ -26,7 +26,7 @@ from liggchem.scene import load, read_raw
 SCENE = """
 name = "multinode"
 [cell]
-n_grains = 60
+n_grains = 80
 [consolidation]
 check_every = 1000
 rest_ratio = 1e-3

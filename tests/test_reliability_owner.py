@@ -163,7 +163,7 @@ def test_two_runs_started_together_into_one_new_directory(tmp_path):
     other is refused naming it, and the directory holds the finished run."""
     out = tmp_path / "D"
     cmd = [sys.executable, "-m", "liggchem", "run", "--out", str(out), "--quiet",
-           *[a for o in small_scene_overrides(n=60, strain=0.002) for a in ("--set", o)]]
+           *[a for o in small_scene_overrides(n=80, strain=0.002) for a in ("--set", o)]]
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
     results = [(p.wait(300), p.stderr.read(), p.pid) for p in procs]
     codes = sorted(code for code, _, _ in results)
