@@ -62,8 +62,9 @@ def test_overhead_smoke(tmp_path):
 
 @pytest.mark.slow
 def test_accuracy_micp_smoke(tmp_path):
-    # a converged stage 1 (an unconverged one is not stored, and the runs share the stored one)
-    micp_tiny = ["--set", "cell.n_grains=80", "--set", "consolidation.check_every=1000",
+    # a converged stage 1 (an unconverged one is not stored, and the runs share the stored one), from a
+    # denser generated specimen: 21,000 steps at 100 kPa instead of 56,000
+    micp_tiny = ["--set", "cell.n_grains=80", "--set", "cell.void_ratio=0.3", "--set", "consolidation.check_every=1000",
                  "--set", "consolidation.rest_ratio=1e-3", "--set", "micp.settle_steps=500"]
     res = run("accuracy_micp.py", "--quick", "--strain", "0.004", *micp_tiny, tmp=tmp_path)
     table = pd.read_csv(res / "accuracy_micp.csv")
