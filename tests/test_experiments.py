@@ -119,8 +119,11 @@ def test_dissolution_set_runs_and_reports(tmp_path, stage1_store):
     assert markdown(table).count("\n") == len(table) + 2
 
 
-TINY_MICP = ["cell.n_grains=80", "cell.void_ratio=0.3", "shear.axial_strain_end=0.004", "shear.chunk_steps=500", "output.plots=false",
+TINY_MICP = ["cell.n_grains=100", "cell.void_ratio=0.3", "shear.axial_strain_end=0.004", "shear.chunk_steps=500", "output.plots=false",
              "consolidation.check_every=1000", "consolidation.rest_ratio=1e-3", "micp.settle_steps=500"]
+"""The MICP set on a small cell from a denser generated specimen. Its stage 1 at 100 kPa, measured: 24,000 steps
+dense and 18,000 loose (porosity 0.206 and 0.225) on 100 grains, against 21,000 and 72,000 on 80 grains (the
+frictional loose packing's settling is erratic at these sizes) and 56,000 and 68,000 at the default e = 0.54."""
 
 
 @pytest.mark.slow
