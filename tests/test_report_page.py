@@ -263,7 +263,7 @@ def engine_run(tmp_path_factory):
     if not HAVE_LIGGGHTS:
         pytest.skip("LIGGGHTS binary 'liggghts' not on PATH (apt-get install --no-install-recommends liggghts)")
     scene = lc.Scene.load("dissolution_calcite_stress", set={
-        "cell.n_grains": 60, "shear.axial_strain_end": 0.005, "shear.chunk_steps": 250, "consolidation.check_every": 1000,
+        "cell.n_grains": 80, "shear.axial_strain_end": 0.005, "shear.chunk_steps": 250, "consolidation.check_every": 1000,
         "consolidation.tolerance": 0.02, "consolidation.rest_ratio": 1e-3, "output.sample_every": 100,
         "output.min_samples": 0, "output.checkpoint_every": 0})
     return lc.run(scene, tmp_path_factory.mktemp("engine") / "calcite")
