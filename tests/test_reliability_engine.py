@@ -7,12 +7,14 @@ normal close no live process of the group may be left.
 
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from liggchem.errors import EngineError
 from liggchem.liggghts.engine import Engine, Profile, group_members
 
+from conftest import needs_liggghts
 from datafiles import FAKE_ENGINE as FAKE  # noqa: E402
 pytestmark = pytest.mark.skipif(group_members(1) is None, reason="needs /proc to list a process group")
 
@@ -66,3 +68,45 @@ def test_a_healthy_fake_engine_answers_and_closes(tmp_path):
     assert lines == ["Setting up run at step 0 (10)"]
     engine.close()
     assert group_members(pgid) == []
+
+
+def _environ(pid: int) -> dict[str, str]:
+    raw = open(f"/proc/{pid}/environ", "rb").read().split(b"\0")
+    return dict(item.decode().split("=", 1) for item in raw if b"=" in item)
+
+
+def test_each_engine_keeps_open_mpi_session_files_in_a_directory_of_its_own(tmp_path, monkeypatch):
+    """Two engines side by side: each gets an Open MPI session base of its own (a shared one loses a
+    start now and then when another engine leaves: open-mpi/ompi#8510), removed when it closes; a base
+    the user set is kept and used by every engine."""
+    monkeypatch.delenv("OMPI_MCA_orte_tmpdir_base", raising=False)
+    (a, pid_a), (b, pid_b) = start(tmp_path, "ok"), start(tmp_path, "ok")
+    base_a, base_b = (Path(_environ(pid)["OMPI_MCA_orte_tmpdir_base"]) for pid in (pid_a, pid_b))
+    assert base_a != base_b and base_a.is_dir() and base_b.is_dir()
+    a.close()
+    assert not base_a.exists() and base_b.is_dir()
+    b.close()
+    assert not base_b.exists()
+    own = tmp_path / "mine"
+    own.mkdir()
+    monkeypatch.setenv("OMPI_MCA_orte_tmpdir_base", str(own))
+    c, pid_c = start(tmp_path, "ok")
+    assert _environ(pid_c)["OMPI_MCA_orte_tmpdir_base"] == str(own)
+    c.close()
+    assert own.is_dir()  # the user's directory is the user's
+    # a cluster launcher's ranks may run on other hosts, where this directory does not exist
+    assert not Profile(command=("srun", "--input=0", "-n", "4", "liggghts")).on_this_host()
+    assert Profile().on_this_host() and Profile(np=2).on_this_host()
+
+
+@needs_liggghts
+@pytest.mark.engine
+def test_the_real_engine_puts_its_session_files_there(tmp_path, monkeypatch):
+    monkeypatch.delenv("OMPI_MCA_orte_tmpdir_base", raising=False)
+    engine = Engine(Profile(), cwd=tmp_path).start()
+    base = Path(_environ(engine._proc.pid)["OMPI_MCA_orte_tmpdir_base"])
+    try:
+        assert [p.name for p in base.iterdir() if p.name.startswith("ompi.")]  # Open MPI's tree, in our base
+    finally:
+        engine.close()
+    assert not base.exists()

@@ -29,6 +29,7 @@ import re
 import shutil
 import signal
 import subprocess
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -39,6 +40,8 @@ from liggchem.errors import EngineError, EngineNotFound
 from liggchem.liggghts import commands as ops
 
 MARK = "LIGGCHEM_MARK"
+CLUSTER_LAUNCHERS = ("srun", "mpirun", "mpiexec", "aprun", "jsrun", "ibrun")
+"""Launchers an ``engine.command`` may start with (job scripts: ``srun --input=0 -n N liggghts``)."""
 PROCESSOR_GRID = re.compile(r"\s*(\d+) by (\d+) by (\d+) MPI processor grid")
 _VERSION_RE = re.compile(r"LIGGGHTS \(Version ([^,)]+)")
 
@@ -78,8 +81,22 @@ class Profile:
             argv = launcher + ["-np", str(self.np)] + argv
         return argv
 
-    def environment(self) -> dict[str, str]:
+    def on_this_host(self) -> bool:
+        """Whether every rank runs on this host: the binary itself, or under our ``mpirun``; not a
+        cluster launcher in ``engine.command`` (``srun ... liggghts``), whose ranks may be elsewhere."""
+        return Path(self.command[0]).name not in CLUSTER_LAUNCHERS
+
+    def environment(self, session_base: Path | None = None) -> dict[str, str]:
+        """The engine's environment: the caller's, with the Open MPI settings below unless the caller
+        set them. ``session_base``: a directory of this engine's own for Open MPI's session files."""
         env = dict(os.environ)
+        if session_base is not None:
+            # Open MPI keeps its session files under one directory per host and user (ompi.HOST.UID in
+            # the temporary directory), which the last process to leave removes: an engine starting
+            # at that moment fails in MPI_Init ("A call to mkdir was unable to create the desired
+            # directory", open-mpi/ompi#8510; 1 start in 120 with 12 at a time here), which runs side
+            # by side (liggchem run --jobs, sweeps) hit. A base of its own per engine shares nothing.
+            env.setdefault("OMPI_MCA_orte_tmpdir_base", str(session_base))
         if self.np == 1:
             # a serial LIGGGHTS is an MPI singleton: Open MPI starts a support daemon for it (for
             # MPI_Comm_spawn, which LIGGGHTS never calls); without it the engine starts in 0.27 s
@@ -117,6 +134,7 @@ class Engine:
 
     def __post_init__(self):
         self._proc: subprocess.Popen | None = None
+        self._session_base: Path | None = None
         self._reader: threading.Thread | None = None
         self._lines: queue.Queue = queue.Queue()
         self._marks = 0
@@ -127,10 +145,12 @@ class Engine:
         """Start the process and return at once: its start-up (MPI, about 0.3 s) then overlaps
         the caller's work until :meth:`start` waits for it."""
         argv = self.profile.argv(self.log_path)
+        if self.profile.on_this_host():
+            self._session_base = Path(tempfile.mkdtemp(prefix="lgc-"))  # short: Open MPI puts sockets there
         self._proc = subprocess.Popen(
             argv, cwd=self.cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, text=True, encoding="utf-8", errors="replace", bufsize=1,
-            env=self.profile.environment(),
+            env=self.profile.environment(self._session_base),
             start_new_session=True)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -171,6 +191,9 @@ class Engine:
         if reader is not None and reader is not threading.current_thread():
             reader.join(timeout=timeout)  # the group is gone: its end of the pipe is closed, EOF follows
         self._proc = None
+        if self._session_base is not None:
+            shutil.rmtree(self._session_base, ignore_errors=True)
+            self._session_base = None
 
     def kill(self, grace: float = 3.0) -> None:
         """End the engine's whole process group: SIGTERM and SIGCONT, up to ``grace`` seconds for
