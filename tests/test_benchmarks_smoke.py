@@ -16,8 +16,10 @@ import pytest
 from conftest import needs_liggghts
 
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
-STAGE1 = ["--set", "consolidation.check_every=1000", "--set", "consolidation.max_steps=3000"]
-"""A stage 1 of at most 3000 steps: the smoke runs need a packing, not a converged one."""
+STAGE1 = ["--set", "consolidation.check_every=1000", "--set", "consolidation.max_steps=3000",
+          "--set", "output.plots=false"]
+"""A stage 1 of at most 3000 steps (the smoke runs need a packing, not a converged one), and no figures of
+each run (each would import matplotlib and draw: ~2 s of a 3 s run here; the scripts draw their own)."""
 TINY = ["--set", "cell.n_grains=80", "--set", "shear.axial_strain_end=0.004", *STAGE1]
 
 pytestmark = [pytest.mark.engine, needs_liggghts]
@@ -64,7 +66,8 @@ def test_overhead_smoke(tmp_path):
 def test_accuracy_micp_smoke(tmp_path):
     # a converged stage 1 (an unconverged one is not stored, and the runs share the stored one), from a
     # denser generated specimen: 21,000 steps at 100 kPa instead of 56,000
-    micp_tiny = ["--set", "cell.n_grains=80", "--set", "cell.void_ratio=0.3", "--set", "consolidation.check_every=1000",
+    micp_tiny = ["--set", "cell.n_grains=80", "--set", "cell.void_ratio=0.3", "--set", "output.plots=false",
+                 "--set", "consolidation.check_every=1000",
                  "--set", "consolidation.rest_ratio=1e-3", "--set", "micp.settle_steps=500"]
     res = run("accuracy_micp.py", "--quick", "--strain", "0.004", *micp_tiny, tmp=tmp_path)
     table = pd.read_csv(res / "accuracy_micp.csv")
