@@ -15,7 +15,7 @@ from conftest import needs_liggghts
 pytestmark = [pytest.mark.engine, needs_liggghts]
 
 BASE = {"cell.n_grains": 300, "shear.axial_strain_end": 0.02, "output.plots": False,
-        "output.checkpoint_strain": 0.005}
+        "output.checkpoint_strain": 0.005, "consolidation.rest_ratio": 1e-3, "consolidation.check_every": 1000}
 
 
 @pytest.mark.slow

@@ -32,7 +32,8 @@ SCRIPT = textwrap.dedent("""
     logging.basicConfig(level=logging.INFO, stream=sys.stdout, format="APP %(message)s")
     scene = lc.Scene.load("default", set={"cell.n_grains": 120, "shear.axial_strain_end": 0.006,
                                           "output.sample_every": 100, "output.plots": False,
-                                          "consolidation.check_every": 1000, "output.atoms_every": 1})
+                                          "consolidation.check_every": 1000, "consolidation.rest_ratio": 1e-3,
+                                          "output.atoms_every": 1})
     scene = scene.with_values(**{"shear.chunk_steps": math.ceil(derive(scene).shear_steps / 3)})
     events = []
     lc.run(scene, sys.argv[1], progress=True, callback=lambda e: events.append([e.kind, e.message, e.data]))

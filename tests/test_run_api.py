@@ -330,7 +330,8 @@ def test_dissolution_run_chemistry_tables(tmp_path):
     scene = lc.Scene.load("dissolution_calcite_stress", set={
         "cell.n_grains": 80, "shear.axial_strain_end": 0.004, "consolidation.stress": 1e5,
         "shear.confining_stress": 1e5, "consolidation.vel_max": 0.05, "consolidation.rest_ratio": 1e-3,
-        "output.plots": False, "consolidation.check_every": 1000})
+        "output.plots": False, "consolidation.check_every": 1000,
+        "cell.void_ratio": 0.3})  # a denser generated specimen: a short approach of the walls at 100 kPa
     run = lc.run(scene, tmp_path / "diss")
     assert run.status == "finished" and run.chemistry.model == "dissolution"
     assert set(run.chemistry) >= {"diagnostics", "grains"}

@@ -86,7 +86,9 @@ def test_summary_prefers_the_engine_peak_over_the_samples():
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("sampling") / "run"
-    scene = lc.Scene.load("default").with_values(**DENSE, **{"output.plots": False})
+    scene = lc.Scene.load("default").with_values(**DENSE, **{"output.plots": False,  # stage 1 is not the subject:
+                                                             "consolidation.rest_ratio": 1e-3,  # a looser rest
+                                                             "consolidation.check_every": 1000})
     lc.run(scene, out)
     return out
 
