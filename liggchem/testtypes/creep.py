@@ -78,7 +78,7 @@ COLUMNS = ["index", "t_chem_s", "dt_chem_s", "dt_tolerance_s", "change", "eps_a"
            "step", "wall_s"]
 """creep.csv and results.h5 /creep, one row per chemical step (row 0: the loaded state at t = 0)."""
 PROBE_AT = "probe_at"
-PROBE_AT_CSV = "probe_at.csv"
+PROBE_AT_CSV = probemod.AT_CSV
 PROBE_ROWS = probemod.TABLE
 PROBE_ROWS_CSV = f"{probemod.TABLE}.csv"
 PROBE_AT_COLUMNS = ("instant", "creep_index", "t_chem_s", "eps_a", "void_ratio", "porosity", "mean_phi", "mean_xi",
@@ -445,23 +445,6 @@ def probe_instant(s: Session, st: CreepState, creep_row: dict[str, Any], instant
     return data
 
 
-def probe_at_summary(run_dir: Path) -> dict[str, float]:
-    """The probe instants of a run in its summary: how many, G0 and Vs at the first and the last."""
-    import pandas as pd
-
-    path = Path(run_dir) / PROBE_AT_CSV
-    if not path.exists():
-        return {}
-    t = pd.read_csv(path)
-    if not len(t):
-        return {}
-    first, last = t.iloc[0], t.iloc[-1]
-    return {"probe_instants": int(len(t)), "G0_first_Pa": float(first["G0_Pa"]), "G0_last_Pa": float(last["G0_Pa"]),
-            "Vs_first_m_s": float(first["Vs_m_s"]), "Vs_last_m_s": float(last["Vs_m_s"]),
-            "probe_first_t_chem_s": float(first["t_chem_s"]), "probe_last_t_chem_s": float(last["t_chem_s"]),
-            "probe_all_linear": int((t["linear"] == 1).all())}
-
-
 def probe_at_figures(table: pd.DataFrame, title: str = "") -> dict[str, Any]:
     """G0 and Vs against chemical time and against mean Phi, one point per probe instant."""
     from matplotlib.figure import Figure  # matplotlib only when figures are drawn
@@ -531,7 +514,7 @@ def summarise(run_dir: Path, scene, results, finished: bool) -> dict[str, float]
            "relax_steps_max": int(t["relax_steps"].iloc[1:].max()) if len(t) > 1 else 0,
            "unrelaxed_steps": int((t["relaxed"].iloc[1:] == 0).sum()),
            "worst_sigma_v_error": float(t["sigma_v_error"].max()), "worst_lateral_drift": float(t["lateral_drift"].max()),
-           "finished": int(finished), **probe_at_summary(run_dir)}
+           "finished": int(finished), **probemod.at_summary(run_dir, "t_chem_s")}
     results.set_attrs(out, group="summary")
     return out
 

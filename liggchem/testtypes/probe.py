@@ -547,6 +547,28 @@ class ProbeStage(Stage):
         return probe_figures(run.table, title)
 
 
+AT_CSV = "probe_at.csv"
+"""The probe instants of a run with ``probe.at`` (a shear's or an oedometer's), one row each."""
+
+
+def at_summary(run_dir: Path, axis: str) -> dict[str, float]:
+    """The probe instants of a run in its summary: how many, G0 and Vs at the first and the last, and where
+    they were on the run's ``axis`` (``eps_axial`` in a shear, ``t_chem_s`` in creep)."""
+    import pandas as pd  # the run machinery only (liggchem check and render import this module)
+
+    path = Path(run_dir) / AT_CSV
+    if not path.exists():
+        return {}
+    t = pd.read_csv(path)
+    if not len(t):
+        return {}
+    first, last = t.iloc[0], t.iloc[-1]
+    return {"probe_instants": int(len(t)), "G0_first_Pa": float(first["G0_Pa"]), "G0_last_Pa": float(last["G0_Pa"]),
+            "Vs_first_m_s": float(first["Vs_m_s"]), "Vs_last_m_s": float(last["Vs_m_s"]),
+            f"probe_first_{axis}": float(first[axis]), f"probe_last_{axis}": float(last[axis]),
+            "probe_all_linear": int((t["linear"] == 1).all())}
+
+
 def bulk_density(diameters: np.ndarray, density: float, dims: dict[str, float], thickness: float) -> float:
     """Grain mass over the cell's volume (3D: W D H, = (1 - n) rho_s; monolayer: the slab W H t the
     stresses are measured on, = (1 - n_2D) rho_s 2 <d^3> / (3 t <d^2>))."""

@@ -83,7 +83,7 @@ ATOM_DUMP_DIR = "dumps"
 SNAPSHOT_CONTACT_KEYWORDS = "pos id force_normal force_tangential delta"
 """The contact compute a run defines for the user's grain snapshots alone (output.atoms_every)."""
 PROBE_AT = "probe_at"
-PROBE_AT_CSV = "probe_at.csv"
+PROBE_AT_CSV = probemod.AT_CSV
 PROBE_ROWS = probemod.TABLE
 PROBE_ROWS_CSV = f"{probemod.TABLE}.csv"
 PROBE_AT_COLUMNS = ("instant", "eps_axial_at", "eps_axial", "eps_vol", "porosity", "void_ratio", "coordination",
@@ -140,7 +140,6 @@ class ShearState:
         return cls(**{k: v for k, v in d.items() if k in names})
 
 
-
 def begin(s: Session) -> None:
     """Set up the shear stage in the engine and the chunk loop's state."""
     from liggchem.pipeline.stages import apply_update, stage1_last_sample  # the run machinery: h5py, pandas
@@ -178,7 +177,6 @@ def begin(s: Session) -> None:
     write_macro_rows(s, start_sample, model_state(s.chem), step0, 0.0, dt)
 
 
-
 def write_macro_rows(s: Session, rows: np.ndarray, state: dict, step_start: int, time_start: float,
                      dt: float) -> "pd.DataFrame":
     """Convert shear samples into macro rows (chemistry ``state`` in force), append them to
@@ -197,7 +195,6 @@ def write_macro_rows(s: Session, rows: np.ndarray, state: dict, step_start: int,
                               header=s.layout.header)
         s.results.append("macro", table)
     return table
-
 
 
 def model_state(chem) -> dict[str, float]:
@@ -292,7 +289,6 @@ class Monitor:
         if what not in self.said:
             self.said.add(what)
             self.s.progress.say(text, force=True, kind="warning")
-
 
 
 def shear(s: Session, seed: dict[str, float] | None = None) -> None:
@@ -511,23 +507,6 @@ def probe_instant(s: Session, st: ShearState, q_loading: float, instants: list[f
                    f"{row['q_loading_Pa'] / 1e6:.4g}); {probe_steps} steps", force=True, kind="stage", stage="probe")
 
 
-def probe_at_summary(run_dir: Path) -> dict[str, float]:
-    """The probe instants of a shear in its summary: how many, G0 and Vs at the first and the last."""
-    import pandas as pd
-
-    path = Path(run_dir) / PROBE_AT_CSV
-    if not path.exists():
-        return {}
-    t = pd.read_csv(path)
-    if not len(t):
-        return {}
-    first, last = t.iloc[0], t.iloc[-1]
-    return {"probe_instants": int(len(t)), "G0_first_Pa": float(first["G0_Pa"]), "G0_last_Pa": float(last["G0_Pa"]),
-            "Vs_first_m_s": float(first["Vs_m_s"]), "Vs_last_m_s": float(last["Vs_m_s"]),
-            "probe_first_eps_axial": float(first["eps_axial"]), "probe_last_eps_axial": float(last["eps_axial"]),
-            "probe_all_linear": int((t["linear"] == 1).all())}
-
-
 def probe_at_figures(macro_table: "pd.DataFrame", table: "pd.DataFrame", title: str = "") -> dict[str, Any]:
     """The shear's q against eps_a with the probe instants marked (the relaxed q probed), and G0 and Vs
     against eps_a, one point per instant."""
@@ -668,7 +647,6 @@ def mech_time(steps: np.ndarray, step_start: int, time_start: float, dt: float) 
     return time_start + (steps - step_start) * dt
 
 
-
 def snapshot_commands(s: Session, chunk: int, remaining_after: int) -> list[str]:
     """The grains (and their contacts, when a contact compute exists) every output.atoms_every chunks
     and after the last chunk, for ``liggchem analyze``."""
@@ -677,7 +655,6 @@ def snapshot_commands(s: Session, chunk: int, remaining_after: int) -> list[str]
         return []
     walls = "mesh" if snapshots.WALL_COMPUTE_ID in (s.run_dir / s.setup_file).read_text() else None
     return snapshots.session_snapshot(s.test.dim, walls, s.contact_keywords, f"{ATOM_DUMP_DIR}/{{kind}}.*.dump")
-
 
 
 def checkpoint(s: Session, label: str) -> Manifest:
@@ -707,7 +684,6 @@ def checkpoint(s: Session, label: str) -> Manifest:
                          "every_chunks": s.scene.output.checkpoint_every}, group="checkpoints")
     s.results.flush()
     return manifest
-
 
 
 def servo_seed(derived, st: ShearState, servo=None, walls=(("left", 1.0, 1.0), ("right", -1.0, 1.0))
@@ -750,7 +726,7 @@ def summarise(run_dir: Path, scene, results, finished: bool) -> dict[str, float]
     table = macro.read_macro_csv(path)
     summary = macro.summary(table, scene.shear.confining_stress)
     summary["finished"] = int(finished)
-    summary.update(probe_at_summary(run_dir))
+    summary.update(probemod.at_summary(run_dir, "eps_axial"))
     results.set_attrs(summary, group="summary")
     return summary
 
