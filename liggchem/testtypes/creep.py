@@ -77,7 +77,7 @@ COLUMNS = ["index", "t_chem_s", "dt_chem_s", "dt_tolerance_s", "change", "eps_a"
            "relax_steps", "relaxed", "ke_ratio", "force_ratio", "sigma_v_error", "lateral_drift", "n_atoms",
            "step", "wall_s"]
 """creep.csv and results.h5 /creep, one row per chemical step (row 0: the loaded state at t = 0)."""
-PROBE_AT = "probe_at"
+PROBE_AT = probemod.AT_TABLE
 PROBE_AT_CSV = probemod.AT_CSV
 PROBE_ROWS = probemod.TABLE
 PROBE_ROWS_CSV = f"{probemod.TABLE}.csv"
@@ -92,7 +92,7 @@ follows (creep_index, t_chem_s and the state columns), the moduli of the probes 
 (the 3D plane moduli G_xz, G_yz, G_xy NaN in 2D), the linearity ratios (docs/smallstrain.md), how the
 probes and the return to the creep state came to rest, and restore_dH = 1 - H_after / H_before, the
 height the probe left behind once the creep state was back at rest (compression positive)."""
-PROBE_ROW_COLUMNS = ("instant", *probemod.COLUMNS)
+PROBE_ROW_COLUMNS = probemod.AT_ROW_COLUMNS
 """probe.csv and results.h5 /probe of an oedometer run: the probe test's columns, per instant."""
 TABLES = {PROBE_AT: PROBE_AT_COLUMNS, PROBE_ROWS: PROBE_ROW_COLUMNS}
 """The stage's tables beside /creep (name -> columns)."""
@@ -428,12 +428,7 @@ def probe_instant(s: Session, st: CreepState, creep_row: dict[str, Any], instant
            "probe_steps": probe_steps, "restore_steps": restore_steps, "restored": int(restored),
            "restore_dH": 1.0 - rest["H"] / float(creep_row["height_m"]), "step": st.step,
            "wall_s": time.monotonic() - t0}
-    from liggchem.results import one_unit  # h5py
-
-    with one_unit():  # the instant's probes and its row, or none of them (a resume probes it again)
-        probemod.write_rows(s, [{**r, "instant": k} for r in rows], PROBE_ROWS, PROBE_ROW_COLUMNS, flush=False)
-        probemod.write_rows(s, [row], PROBE_AT, PROBE_AT_COLUMNS, flush=False)
-    s.results.flush()  # one publication for both tables
+    probemod.write_instant(s, k, rows, row, PROBE_AT_COLUMNS)
     st.probes_done += 1
     if not restored:
         st.unrelaxed += 1

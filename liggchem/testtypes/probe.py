@@ -547,6 +547,23 @@ class ProbeStage(Stage):
         return probe_figures(run.table, title)
 
 
+AT_TABLE = "probe_at"
+"""The probe instants' table of a run with ``probe.at`` (``/probe_at`` and ``probe_at.csv``)."""
+AT_ROW_COLUMNS = ("instant", *COLUMNS)
+"""The columns of the probes' rows of a run with ``probe.at`` (``/probe``, ``probe.csv``): each with its instant."""
+
+
+def write_instant(s, instant: int, rows: list[dict[str, Any]], row: dict[str, Any], columns: tuple[str, ...]) -> None:
+    """An instant of ``probe.at``: its probes' ``rows`` and its summary ``row`` (of ``columns``) in one unit
+    (a signal finds both or neither: a resume probes the instant again), published once."""
+    from liggchem.results import one_unit  # h5py
+
+    with one_unit():
+        write_rows(s, [{**r, "instant": instant} for r in rows], TABLE, AT_ROW_COLUMNS, flush=False)
+        write_rows(s, [row], AT_TABLE, columns, flush=False)
+    s.results.flush()
+
+
 AT_CSV = "probe_at.csv"
 """The probe instants of a run with ``probe.at`` (a shear's or an oedometer's), one row each."""
 

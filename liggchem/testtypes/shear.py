@@ -82,7 +82,7 @@ SEED_STEPS = 10
 ATOM_DUMP_DIR = "dumps"
 SNAPSHOT_CONTACT_KEYWORDS = "pos id force_normal force_tangential delta"
 """The contact compute a run defines for the user's grain snapshots alone (output.atoms_every)."""
-PROBE_AT = "probe_at"
+PROBE_AT = probemod.AT_TABLE
 PROBE_AT_CSV = probemod.AT_CSV
 PROBE_ROWS = probemod.TABLE
 PROBE_ROWS_CSV = f"{probemod.TABLE}.csv"
@@ -100,7 +100,7 @@ one whose moduli are measured), the mechanical and chemical time of the shear, t
 mean_xi (0 without them), the moduli at the first amplitude and the linearity ratios (as the
 oedometer's, docs/smallstrain.md), how the probes came to rest, probe_dH = 1 - H_after / H_reference
 (the height the probes left behind), the chunk it follows and the engine step after it."""
-PROBE_ROW_COLUMNS = ("instant", *probemod.COLUMNS)
+PROBE_ROW_COLUMNS = probemod.AT_ROW_COLUMNS
 """probe.csv and results.h5 /probe of a shear: the probe test's columns, per instant."""
 TABLES = {PROBE_AT: PROBE_AT_COLUMNS, PROBE_ROWS: PROBE_ROW_COLUMNS}
 
@@ -446,8 +446,6 @@ def probe_instant(s: Session, st: ShearState, q_loading: float, instants: list[f
     /probe. ``q_loading``: q of the last sample before the hold (Pa)."""
     import pandas as pd
 
-    from liggchem.results import one_unit  # h5py
-
     scene, cell, dim = s.scene, s.test.cell, s.test.dim
     p = probemod.params(scene)
     t0 = time.monotonic()
@@ -497,10 +495,7 @@ def probe_instant(s: Session, st: ShearState, q_loading: float, instants: list[f
            "reference_steps": ref_steps, "probe_steps": probe_steps,
            "probe_dH": 1.0 - float(after["H"]) / dims["H"], "chunk": st.chunks_done, "step": st.step,
            "wall_s": time.monotonic() - t0}
-    with one_unit():  # the instant's probes and its row, or none of them (a resume probes it again)
-        probemod.write_rows(s, [{**r, "instant": k} for r in rows], PROBE_ROWS, PROBE_ROW_COLUMNS, flush=False)
-        probemod.write_rows(s, [row], PROBE_AT, PROBE_AT_COLUMNS, flush=False)
-    s.results.flush()  # one publication for both tables
+    probemod.write_instant(s, k, rows, row, PROBE_AT_COLUMNS)
     st.probes_done += 1
     s.progress.say(f"{label}: G0 {row['G0_Pa'] / 1e6:.4g} MPa, Vs {row['Vs_m_s']:.4g} m/s, E0 "
                    f"{row['E0_Pa'] / 1e6:.4g} MPa, nu0 {row['nu0']:.3f} at q {row['q_Pa'] / 1e6:.4g} MPa (loading "
