@@ -12,6 +12,17 @@ at the consolidated positions and the bonded set-up and shear decks
 (:func:`liggchem.liggghts.deck.build_bonded`); it returns the commands that start it and settle
 ``settle_steps`` steps at sigma0. Lost across the restart: the contacts' tangential spring history
 and the servo integral term (both rebuild within the settling run); step numbers restart at 0.
+
+The settling run keeps stage 1's grain friction (:func:`settle_friction`); the plan's friction
+(the shear's, and the cemented contacts') is sent after it and acts from the second stage's first
+full run, where a run without the re-read changes friction too. A packing consolidated with more
+friction than the shear's (the loose cells: 0.5 against 0.23) stands on tangential forces the
+shear friction cannot carry; lowered while the four consolidation servos (kp 1, 0.05 m/s) hold the
+walls, it collapsed faster than the walls could follow and the settled cell started its shear
+unconfined (300 grains: 4 kPa and coordination 1.5 from 100 kPa and 2.6, the same with the
+tangential history kept through a restart file). The lost history alone costs little: with stage
+1's friction the re-read cell settles at 99-100 kPa, its coordination unchanged (docs/micp.md,
+"Loose packings").
 """
 
 from __future__ import annotations
@@ -26,6 +37,7 @@ from liggchem.errors import EngineError
 from liggchem.liggghts import deck as deckmod
 from liggchem.liggghts.data import read_write_data
 from liggchem.liggghts.intents import bond_coeff_lines
+from liggchem.liggghts.materials import matrix_commands
 from liggchem.liggghts.protocol import BOND_COMPUTES, SETTLED, WALLS
 from liggchem.scene import Derived, Scene
 
@@ -81,6 +93,16 @@ def bonded_derived(scene: Scene, derived: Derived, plan: BondedSetup) -> Derived
                       "lateral_vel_max": vmax, "lateral_kp": kp, "lateral_ki": ki})
 
 
+def settle_friction(scene: Scene, plan: BondedSetup) -> np.ndarray:
+    """The friction matrix of the settling run: the plan's, with every grain-grain entry at stage 1's
+    grain friction (``consolidation.friction``; the grain-wall entries are ``contact.wall_friction``
+    in both). The settling run restores the consolidated state after the re-read; the treatment's
+    contact law (the shear friction, the cemented contacts') starts with the second stage."""
+    mu = np.array(plan.matrices["coefficientFriction"], dtype=float)
+    mu[1:, 1:] = scene.consolidation.friction
+    return mu
+
+
 def write_session(run_dir: Path, scene: Scene, derived: Derived, cell, generated, state: ConsolidatedState,
                   plan: BondedSetup) -> list[str]:
     """Write the bonded session's files into ``run_dir`` (the ``cell``'s data file and decks, the bond
@@ -94,5 +116,8 @@ def write_session(run_dir: Path, scene: Scene, derived: Derived, cell, generated
     commands = [f"include {deckmod.BONDED_SETUP}", f"include {BOND_COEFFS}", *BOND_COMPUTES]
     if plan.settle_steps:
         settled = " ".join(f"${{s_{w}}}" for w, _ in wall_positions(cell.dim))
-        commands += [f"run {plan.settle_steps}", f'print "{SETTLED} ${{step}} {settled}"']
+        friction = {"coefficientFriction": plan.matrices["coefficientFriction"]}
+        commands += [*matrix_commands({"coefficientFriction": settle_friction(scene, plan)}),
+                     f"run {plan.settle_steps}", f'print "{SETTLED} ${{step}} {settled}"',
+                     *matrix_commands(friction)]  # acts from the next full run: the second stage's first
     return commands
