@@ -17,9 +17,13 @@ and coordination of the first sample: the bonded session re-reads the consolidat
 the bonds break (from the bond table's break steps).
 
     python benchmarks/micp_loose.py [--seeds 12345 22345 32345] [--grains 2500] [--variants ...]
-        [--packings loose dense] [--jobs 2] [--work DIR] [--report-only]
+        [--packings loose dense] [--jobs 2] [--work DIR] [--name micp_loose] [--report-only]
+    python benchmarks/micp_loose.py --cause [--grains 300] [--seeds 12345]
 
-Writes benchmarks/results/micp_loose.{csv,md,png} (machine, date and settings recorded).
+Writes benchmarks/results/NAME.{csv,md,png} (machine, date and settings recorded; NAME micp_loose
+unless ``--name``). ``--cause``: why the bonded session's settle lost the loose cell's confinement
+(the tangential history lost at the re-read, or the friction of the settle), on a small cell by
+hand in the engine: NAME_cause.md.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from liggchem import __version__ as liggchem_version  # noqa: E402
 from liggchem.hpc.batch import Task, run_in_waves  # noqa: E402
 from liggchem.rundir import Run  # noqa: E402
 from micp_calibration import mass_fractions  # noqa: E402
@@ -166,6 +171,113 @@ def figure(work: Path, t: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
+# -- why the re-read lost the loose cell's confinement (--cause) ------------------------------------
+
+CAUSE_SETTLE = 2000
+"""Steps of each settling experiment (the pipeline's micp.settle_steps)."""
+
+
+def engine_rows(text: str) -> list[list[float]]:
+    """The thermo rows (step atoms ke s_left s_right s_bottom s_top contacts) of an engine's output."""
+    rows, on = [], False
+    for line in text.splitlines():
+        words = line.split()
+        if words[:1] == ["Step"]:
+            on = True
+        elif line.startswith("Loop time"):
+            on = False
+        elif on and len(words) >= 8 and words[0].isdigit():
+            rows.append([float(w) for w in words[:8]])
+    return rows
+
+
+def engine(deck: str, cwd: Path) -> str:
+    import subprocess
+
+    (cwd / "in.cause").write_text(deck)
+    r = subprocess.run(["liggghts", "-in", "in.cause", "-log", "none"], cwd=cwd, capture_output=True, text=True)
+    if r.returncode:
+        raise RuntimeError(f"liggghts failed in {cwd}:\n{r.stdout[-2000:]}")
+    return r.stdout
+
+
+def cause(args) -> int:
+    """The loose MICP cell at ``--grains`` (default 300 here): stage 1 by hand in one engine, written both
+    as a restart file (the contacts' tangential history kept) and as a data file (lost, as in the bonded
+    session), then each read back and settled CAUSE_SETTLE steps under the consolidation servos with stage
+    1's grain friction (0.5) or the shear's (0.23). Writes benchmarks/results/NAME_cause.md."""
+    import re
+    import shutil
+
+    from liggchem import driver
+    from liggchem.pipeline.progress import Progress
+    from liggchem.scene import load
+
+    n = args.grains if args.grains != 2500 else 300
+    work = args.work / f"cause-{n}"
+    shutil.rmtree(work, ignore_errors=True)
+    scene = load(scene_of("loose", "untreated"), [f"cell.n_grains={n}", f"cell.seed={args.seeds[0]}",
+                                                  "output.plots=false", "shear.axial_strain_end=0.001"])
+    driver.run(scene, work / "pipeline", progress=Progress(None))  # its decks, walls and consolidated wall files
+    run = work / "pipeline"
+    s1 = work / "stage1"
+    s1.mkdir()
+    for name in ("in.setup", "in.consolidate", "specimen.data"):
+        shutil.copy(run / name, s1 / name)
+    shutil.copytree(run / "walls", s1 / "walls")
+    mu0, mu = scene.consolidation.friction, scene.contact.friction
+    engine("include in.setup\ncompute lgc_cause all pair/gran/local id force_normal force_tangential\n"
+           "include in.consolidate\nwrite_restart stage1.restart\n"
+           "dump lgc_cause all local 1 contacts.dump " + " ".join(f"c_lgc_cause[{k}]" for k in range(1, 10))
+           + "\nrun 0\nwrite_data stage1.data\n", s1)
+    c = np.loadtxt(s1 / "contacts.dump", skiprows=9, ndmin=2)
+    fn, ft = np.linalg.norm(c[:, 3:6], axis=1), np.linalg.norm(c[:, 6:9], axis=1)
+    ratio = ft[fn > 0] / fn[fn > 0]
+    residual, load_sum = np.zeros((n + 1, 3)), np.zeros(n + 1)
+    for row in c:
+        i, j = int(row[0]), int(row[1])
+        residual[i] += row[6:9]
+        residual[j] -= row[6:9]
+        load_sum[i] += np.linalg.norm(row[3:6])
+        load_sum[j] += np.linalg.norm(row[3:6])
+    held = load_sum > 0
+    setup = (s1 / "in.setup").read_text()
+    setup = re.sub(r"walls/(\w+)\.stl", r"walls/treated_\1.stl", setup)  # the walls at their consolidated positions
+    for wall in (run / "walls").glob("treated_*.stl"):
+        shutil.copy(wall, s1 / "walls" / wall.name)
+    rows = []
+    for history, read in (("kept (read_restart)", "read_restart    stage1.restart"),
+                          ("lost (read_data)", "read_data       stage1.data")):
+        for friction in (mu0, mu):
+            deck = setup.replace("read_data       specimen.data", read)
+            deck = re.sub(r"(coefficientFriction peratomtypepair 2 0 0 0) [0-9.eE+-]+", rf"\1 {friction:g}", deck)
+            out = engine_rows(engine(deck + f"\nthermo 200\nrun {CAUSE_SETTLE}\n", s1))
+            end, peak_ke = out[-1], max(r[2] for r in out)
+            rows.append({"tangential history": history, "settle friction": friction,
+                         "walls after the settle (kPa, l/r/b/t)": "/".join(f"{v / 1e3:.1f}" for v in end[3:7]),
+                         "coordination, stage 1 end -> settled": f"{out[0][7] / n:.3f} -> {end[7] / n:.3f}",
+                         "largest kinetic energy (J)": f"{peak_ke:.2g}"})
+    t = pd.DataFrame(rows)
+    lines = [f"# Why the MICP re-read lost the loose cell's confinement (benchmarks/micp_loose.py --cause)", "",
+             f"Tabulated {dt.date.today()}; {platform.machine()}, liggchem {liggchem_version}. Command: "
+             f"`python benchmarks/micp_loose.py --cause --grains {n} --seeds {args.seeds[0]}`. The loose untreated "
+             f"MICP cell ({n} grains, prepared with grain friction {mu0:g}, sigma0 = 100 kPa), stage 1 by hand in "
+             "one engine (its decks from the pipeline's run), then four settling runs of "
+             f"{CAUSE_SETTLE} steps under the four consolidation servos (kp 1, vel_max "
+             f"{scene.consolidation.vel_max:g} m/s), each from stage 1's end: read back from a restart file "
+             "(the contacts' tangential springs kept) or from a data file (lost, as in the bonded session), "
+             f"at stage 1's grain friction ({mu0:g}) or the shear's ({mu:g}).", "",
+             f"At stage 1's end: {len(c)} contacts, |Ft|/|Fn| mean {ratio.mean():.2f}, median "
+             f"{np.median(ratio):.2f}; {100 * np.mean(ratio > mu):.0f} % of the contacts above {mu:g} and "
+             f"{100 * np.mean(ratio > 0.98 * mu0):.0f} % at {mu0:g}. Without its tangential forces a grain "
+             f"is left a net force of {np.median(np.linalg.norm(residual[held], axis=1) / load_sum[held]):.2f} "
+             "(median) of the sum of its normal forces.", "", *markdown_rows(t), ""]
+    args.results.mkdir(parents=True, exist_ok=True)
+    (args.results / f"{args.name}_cause.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
@@ -176,8 +288,12 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", type=Path, default=HERE / "scratch" / "micp_loose")
     ap.add_argument("--results", type=Path, default=HERE / "results")
+    ap.add_argument("--name", default="micp_loose", help="results file stem (benchmarks/results/NAME.{csv,md,png})")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--cause", action="store_true", help="the re-read experiments on a small loose cell (NAME_cause.md)")
     args = ap.parse_args()
+    if args.cause:
+        return cause(args)
     variants = ["untreated", *[v for v in args.variants if v != "untreated"]]
     todo = [(p, v, s) for p in args.packings for s in args.seeds for v in variants]
     start = time.monotonic()
@@ -193,22 +309,24 @@ def main() -> int:
         print("no finished runs")
         return 0
     args.results.mkdir(parents=True, exist_ok=True)
-    t.to_csv(args.results / "micp_loose.csv", index=False)
-    figure(args.work, t, args.results / "micp_loose.png")
+    t.to_csv(args.results / f"{args.name}.csv", index=False)
+    figure(args.work, t, args.results / f"{args.name}.png")
     cols = [c for c in t.columns if c not in ("seed", "packing", "variant")]
     means = t.groupby(["packing", "variant"], sort=False)[cols].mean().reset_index()
     lines = ["# Loose packings with the calibrated MICP bonds (benchmarks/micp_loose.py)", "",
              f"Tabulated {dt.date.today()}; {platform.machine()}, {os.cpu_count()} cores shared with other jobs, "
              f"runs under nice 19, {args.jobs} at a time; {elapsed:.0f} s for this invocation. Command: "
-             f"`python benchmarks/micp_loose.py --grains {args.grains} --seeds {' '.join(map(str, args.seeds))}`. "
+             f"`python benchmarks/micp_loose.py --grains {args.grains} --seeds {' '.join(map(str, args.seeds))} "
+             f"--packings {' '.join(args.packings)} --variants {' '.join(variants)} --jobs {args.jobs}"
+             f"{'' if args.name == 'micp_loose' else ' --name ' + args.name}` (liggchem {liggchem_version}). "
              f"Scenes micp_(un)treated_(loose|dense) (3.5 d, sigma3 = 100 kPa, {args.strain:g} strain, "
              "cell.generator = 'rearrange') with micp.preset = 'calibrated' and the variant's fields. gain_X: mean q "
              "over X +- 0.05 % of axial strain over the untreated run's (same packing and seed); broken_by: fraction "
              "of the bonds created broken by that strain; sigma3_first / coordination_first: the first sample of "
              "the shear (after the bonded session's 2000 settling steps).", "",
              "## Means over seeds", "", *markdown_rows(means, digits=3), "", "## Every run", "",
-             *markdown_rows(t.assign(seed=t["seed"].astype(str)), digits=4), "", "![loose](micp_loose.png)", ""]
-    (args.results / "micp_loose.md").write_text("\n".join(lines))
+             *markdown_rows(t.assign(seed=t["seed"].astype(str)), digits=4), "", f"![loose]({args.name}.png)", ""]
+    (args.results / f"{args.name}.md").write_text("\n".join(lines))
     print("\n".join(lines[:8 + len(means)]))
     return 0
 
