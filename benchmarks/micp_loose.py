@@ -257,6 +257,21 @@ def cause(args) -> int:
                          "walls after the settle (kPa, l/r/b/t)": "/".join(f"{v / 1e3:.1f}" for v in end[3:7]),
                          "coordination, stage 1 end -> settled": f"{out[0][7] / n:.3f} -> {end[7] / n:.3f}",
                          "largest kinetic energy (J)": f"{peak_ke:.2g}"})
+    # the same restart file under the shear deck instead (as a run without the re-read: the friction drops at
+    # the shear's start, the platens driven, the lateral walls on their PI servo)
+    start = [line for line in (run / "in.liggchem").read_text().splitlines() if line.startswith("variable        lgc0_")]
+    shutil.copy(run / "in.shear", s1 / "in.shear")
+    deck = setup.replace("read_data       specimen.data", "read_restart    stage1.restart")
+    out = engine_rows(engine(deck + "\nrun 0\n" + "\n".join(start) + f"\ninclude in.shear\nthermo 200\nrun {CAUSE_SETTLE}\n",
+                             s1))
+    end = out[-1]
+    rows.append({"tangential history": "kept (read_restart), then the shear deck", "settle friction": mu,
+                 "walls after the settle (kPa, l/r/b/t)": "/".join(f"{v / 1e3:.1f}" for v in end[3:7]),
+                 "coordination, stage 1 end -> settled": f"{out[0][7] / n:.3f} -> {end[7] / n:.3f}",
+                 "largest kinetic energy (J)": f"{max(r[2] for r in out):.2g}"})
+    kn = float(re.search(r"property/global kn peratomtypepair 2 (\S+)", setup).group(1))
+    kt = float(re.search(r"property/global kt peratomtypepair 2 (\S+)", setup).group(1))
+    elastic = float(np.sum(0.5 * fn**2 / kn + 0.5 * ft**2 / kt))
     t = pd.DataFrame(rows)
     lines = [f"# Why the MICP re-read lost the loose cell's confinement (benchmarks/micp_loose.py --cause)", "",
              f"Tabulated {dt.date.today()}; {platform.machine()}, liggchem {liggchem_version}. Command: "
@@ -271,7 +286,10 @@ def cause(args) -> int:
              f"{np.median(ratio):.2f}; {100 * np.mean(ratio > mu):.0f} % of the contacts above {mu:g} and "
              f"{100 * np.mean(ratio > 0.98 * mu0):.0f} % at {mu0:g}. Without its tangential forces a grain "
              f"is left a net force of {np.median(np.linalg.norm(residual[held], axis=1) / load_sum[held]):.2f} "
-             "(median) of the sum of its normal forces.", "", *markdown_rows(t), ""]
+             "(median) of the sum of its normal forces. The contacts' elastic energy: "
+             f"{elastic:.2g} J. The last row: the same restart file, then the first session's shear deck (the "
+             "friction drops at the shear's start, as in a run without the re-read; platens driven, lateral walls "
+             f"on their PI servo) for {CAUSE_SETTLE} steps.", "", *markdown_rows(t), ""]
     args.results.mkdir(parents=True, exist_ok=True)
     (args.results / f"{args.name}_cause.md").write_text("\n".join(lines))
     print("\n".join(lines))
