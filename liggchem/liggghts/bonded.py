@@ -13,15 +13,15 @@ at the consolidated positions and the bonded set-up and shear decks
 ``settle_steps`` steps at sigma0. Lost across the restart: the contacts' tangential spring history
 and the servo integral term (both rebuild within the settling run); step numbers restart at 0.
 
-The settling run keeps stage 1's grain friction (:func:`settle_friction`); the plan's friction
-(the shear's, and the cemented contacts') is sent after it and acts from the second stage's first
-full run, where a run without the re-read changes friction too. A packing consolidated with more
-friction than the shear's (the loose cells: 0.5 against 0.23) stands on tangential forces the
-shear friction cannot carry; lowered while the four consolidation servos (kp 1, 0.05 m/s) hold the
+The settling run never runs below stage 1's grain friction (:func:`settle_friction`); where the
+plan's friction is lower (the shear's 0.23 after a loose cell's 0.5) it is sent after the settle
+and acts from the second stage's first full run, where a run without the re-read lowers it too. A
+packing consolidated with more friction than the shear's stands on tangential forces the shear
+friction cannot carry; lowered while the four consolidation servos (kp 1, 0.05 m/s) hold the
 walls, it collapsed faster than the walls could follow and the settled cell started its shear
 unconfined (300 grains: 4 kPa and coordination 1.5 from 100 kPa and 2.6, the same with the
-tangential history kept through a restart file). The lost history alone costs little: with stage
-1's friction the re-read cell settles at 99-100 kPa, its coordination unchanged (docs/micp.md,
+tangential history kept through a restart file). The lost history alone costs little: at stage
+1's friction the re-read cell settles at 97-101 kPa, its coordination unchanged (docs/micp.md,
 "Loose packings").
 """
 
@@ -94,12 +94,13 @@ def bonded_derived(scene: Scene, derived: Derived, plan: BondedSetup) -> Derived
 
 
 def settle_friction(scene: Scene, plan: BondedSetup) -> np.ndarray:
-    """The friction matrix of the settling run: the plan's, with every grain-grain entry at stage 1's
+    """The friction matrix of the settling run: the plan's, with no grain-grain entry below stage 1's
     grain friction (``consolidation.friction``; the grain-wall entries are ``contact.wall_friction``
-    in both). The settling run restores the consolidated state after the re-read; the treatment's
-    contact law (the shear friction, the cemented contacts') starts with the second stage."""
+    in both). Lowering the friction is what collapses a packing that stands on it; a packing in
+    equilibrium at stage 1's friction stays so at a higher one (the cemented contacts' and, in a cell
+    consolidated frictionless, the shear's), so those act from the settle on, as before."""
     mu = np.array(plan.matrices["coefficientFriction"], dtype=float)
-    mu[1:, 1:] = scene.consolidation.friction
+    mu[1:, 1:] = np.maximum(mu[1:, 1:], scene.consolidation.friction)
     return mu
 
 
@@ -116,8 +117,11 @@ def write_session(run_dir: Path, scene: Scene, derived: Derived, cell, generated
     commands = [f"include {deckmod.BONDED_SETUP}", f"include {BOND_COEFFS}", *BOND_COMPUTES]
     if plan.settle_steps:
         settled = " ".join(f"${{s_{w}}}" for w, _ in wall_positions(cell.dim))
-        friction = {"coefficientFriction": plan.matrices["coefficientFriction"]}
-        commands += [*matrix_commands({"coefficientFriction": settle_friction(scene, plan)}),
+        planned = np.asarray(plan.matrices["coefficientFriction"], dtype=float)
+        settle = settle_friction(scene, plan)
+        lowered = not np.array_equal(settle, planned)  # a cell consolidated frictionless: the same commands as before
+        commands += [*(matrix_commands({"coefficientFriction": settle}) if lowered else []),
                      f"run {plan.settle_steps}", f'print "{SETTLED} ${{step}} {settled}"',
-                     *matrix_commands(friction)]  # acts from the next full run: the second stage's first
+                     # the plan's friction, from the next full run: the second stage's first
+                     *(matrix_commands({"coefficientFriction": planned}) if lowered else [])]
     return commands

@@ -19,8 +19,8 @@ Stages
    molecular`` with a Bonds section, one bond type per bond), ``bond_coeffs.in``, the four wall
    STL files at the consolidated positions and the decks of the second session, which a second
    engine (log ``log.treated.liggghts``) reads, then settles ``micp.settle_steps`` steps with the
-   servo walls at sigma0 and stage 1's grain friction (the shear's and the cemented contacts'
-   friction start with the shear, as without the re-read: :func:`liggchem.liggghts.bonded.settle_friction`).
+   servo walls at sigma0 and never below stage 1's grain friction (a lower shear friction starts
+   with the shear, as without the re-read: :func:`liggchem.liggghts.bonded.settle_friction`).
    Lost across the restart: the contacts' tangential spring history and the servo integral term
    (both rebuild within the settling run); step numbers restart at 0.
 3. **Shear** at sigma3 as without chemistry; C keeps growing on the chemical clock
