@@ -5,9 +5,9 @@ before the shear. A cell consolidated with grain friction 0.5 stands on tangenti
 the shear friction (0.23) cannot carry. When the settle ran with the shear friction, that cell
 collapsed under the consolidation servos: on this 150-grain cell the walls held 30-58 % of sigma0
 after the settle (seeds 12345, 22345, 32345, 42345), and 4 % on a 300-grain cell. The settle now
-keeps stage 1's friction and the shear friction starts with the shear, as in a run without the
-re-read; the settled walls are within 1.3 % of sigma0 and the coordination within 1.5 % of stage
-1's end on those seeds.
+never runs below stage 1's friction and the lower shear friction starts with the shear, as in a
+run without the re-read; the settled walls are within 1.3 % of sigma0 and the coordination within
+1.5 % of stage 1's end on those seeds.
 """
 
 import re
