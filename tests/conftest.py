@@ -69,15 +69,29 @@ def kill_run(proc: subprocess.Popen) -> None:
 def pytest_collection_modifyitems(config, items):
     """A test that uses one of its module's ``SLOW_FIXTURES`` (a module-scoped engine run of more than a
     few seconds) is slow too: ``pytest -m "not slow"``, the fast tier, leaves it out. Then the modules
-are ordered, those with the most slow tests first."""
+are ordered, the longest first (:data:`LONG_MODULES`)."""
     for item in items:
         slow = getattr(item.module, "SLOW_FIXTURES", ())
         if slow and set(slow) & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
-    # Modules with more slow tests first: the parallel run (pytest-xdist, one module per worker at a
-    # time) then ends on the many short modules instead of one worker finishing a long one alone.
-    slow_in = {}
+    # The longest modules first: the parallel run (pytest-xdist, one module per worker at a time) then
+    # ends on the many short modules instead of one worker finishing a long one alone. A module's
+    # length: its measured seconds in LONG_MODULES, else 3 s per slow test.
+    cost = {}
     for item in items:
-        slow_in[item.module.__name__] = slow_in.get(item.module.__name__, 0) + bool(item.get_closest_marker("slow"))
+        name = item.module.__name__
+        cost[name] = cost.get(name, 0.0) + 3.0 * bool(item.get_closest_marker("slow"))
+    cost.update({name: seconds for name, seconds in LONG_MODULES.items() if name in cost})
     order = {id(item): k for k, item in enumerate(items)}
-    items.sort(key=lambda item: (-slow_in[item.module.__name__], order[id(item)]))
+    items.sort(key=lambda item: (-cost[item.module.__name__], order[id(item)]))
+
+
+LONG_MODULES = {
+    "test_triaxial3d": 50, "test_experiments": 48, "test_benchmarks_smoke": 40, "test_mpi": 40,
+    "test_cyclic_engine": 36, "test_oedometer": 34, "test_before_after": 30, "test_probe_at": 26,
+    "test_micp_3d": 24, "test_engine_runs": 22, "test_checkpoint": 20, "test_run_api": 18,
+    "test_jobscript_sweep": 16, "test_analysis_startup": 15, "test_dissolution_engine": 15,
+    "test_probe_at_shear": 14, "test_testtype_plugin": 14,
+}
+"""The modules' lengths in seconds of one worker, as measured at stop 35 (2 cores, both busy): only the
+order of the modules comes from them (a stale value makes the run end less evenly, nothing else)."""
