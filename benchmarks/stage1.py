@@ -24,6 +24,14 @@ Variants (all on the same generated specimen unless said):
   sized for e = 0.21).
 
 Usage: python benchmarks/stage1.py [--quick] [--max-steps N]; writes results/stage1.md and .csv.
+
+``--seeds``: the scene options that shorten stage 1, end to end (``liggchem.driver.run``, one run at
+a time) on seeds 12345, 22345 and 32345 of both cells, stage 1 and the shear to ``--strain``
+(default 5 %, past the peak): stage-1 steps, porosity, coordination, peak q, q and eps_v at the end,
+against the current defaults on the same seeds. Variants (scene overrides, ``SEED_VARIANTS``):
+``current`` (the defaults) and ``combined`` (dense generation e = 0.27, rest_ratio 1e-3 checked
+every 500 steps). Writes results/stage1_seeds.md and .csv; rows already in
+results/stage1_seeds.partial.csv are reused (an interrupted invocation continues).
 """
 
 from __future__ import annotations
@@ -76,6 +84,11 @@ def _edit_consolidation(cons: str, rest: float | None = None, check: int | None 
     return cons
 
 
+KINDS = ("current", "rest_1e-3", "gain_0.09+rest_1e-3", "dense_generation", "viscous", "viscous+rest_1e-3",
+         "gentle_servo", "fast_approach", "growth", "fast_platens")
+"""The stage-1-only variants made by editing the rendered deck (:func:`build`)."""
+
+
 def build(kind: str, src: Path, dst: Path, sigma0: float, max_steps: int) -> Path:
     """Copy the rendered deck ``src`` to ``dst`` and write its stage-1-only variant ``in.s1``."""
     shutil.copytree(src, dst)
@@ -84,7 +97,7 @@ def build(kind: str, src: Path, dst: Path, sigma0: float, max_steps: int) -> Pat
     rest0 = float(re.search(r"\(v_vrms<([0-9.e+-]*)\)", cons).group(1))
     vel = float(re.search(r"vel_max ([0-9.e+-]+)", setup).group(1))
     n = int((dst / "specimen.data").read_text().split("\n")[2].split()[0])
-    check = 2000
+    check = int(re.search(r"^run\s+(\d+)", cons, re.M).group(1))
     pre: list[str] = []
     if kind == "rest_1e-3":
         cons, check = _edit_consolidation(cons, rest=10 * rest0, check=500), 500
@@ -172,6 +185,106 @@ def run_variant(d: Path, sigma0: float, solid_area: float) -> dict:
     return row
 
 
+SEEDS = (12345, 22345, 32345)
+SEED_CELLS = {"1 MPa": "paper_biaxial", "100 kPa": "micp_untreated_dense"}
+SEED_VARIANTS = {
+    "current": [],
+    "combined": ["cell.void_ratio=0.27", "consolidation.rest_ratio=1e-3", "consolidation.check_every=500"],
+    "combined+settle": ["cell.void_ratio=0.27", "consolidation.rest_ratio=1e-3", "consolidation.check_every=500",
+                        "consolidation.settle_integral_steps=250"],
+}
+SCENE_VARIANTS = {
+    "combined": SEED_VARIANTS["combined"],
+    **{f"combined+settle_{n}": [*SEED_VARIANTS["combined"], f"consolidation.settle_integral_steps={n}"]
+       for n in (250, 1000, 4000)},
+}
+"""Stage-1-only variants made by scene options (rendered with them, run as the rendered deck)."""
+SEED_COLUMNS = ["cell", "scene", "variant", "seed", "converged", "steps", "porosity", "coordination",
+                "worst_wall_dev", "peak_q_MPa", "eps_a_at_peak", "final_q_MPa", "final_eps_v", "shear_steps",
+                "wall_s"]
+
+
+def run_seed(cell: str, variant: str, seed: int, strain: float, where: Path) -> dict:
+    """One end-to-end run (stage 1 and the shear to ``strain``) of ``cell``'s scene with ``variant``."""
+    from liggchem import driver
+    from liggchem.scene import load
+
+    scene_name = SEED_CELLS[cell]
+    scene = load(scene_name, [*SEED_VARIANTS[variant], f"cell.seed={seed}", f"shear.axial_strain_end={strain:g}",
+                              "output.plots=false", "output.checkpoint_every=0"])
+    run_dir = where / f"{scene_name}-{variant}-{seed}"
+    shutil.rmtree(run_dir, ignore_errors=True)
+    t0 = time.monotonic()
+    summary = driver.run(scene, run_dir)
+    wall = time.monotonic() - t0
+    s1 = pd.read_csv(run_dir / "consolidation.csv")
+    sh = summary.shear
+    from liggchem.macro import read_macro_csv
+
+    macro = read_macro_csv(run_dir / "macro.csv")
+    return {"cell": cell, "scene": scene_name, "variant": variant, "seed": seed, "converged": summary.consolidated,
+            "steps": summary.consolidation_steps, "porosity": summary.porosity_consolidated,
+            "coordination": float(s1["coordination"].iloc[-1]), "worst_wall_dev": summary.stage1_worst_deviation,
+            "peak_q_MPa": sh["peak_q_Pa"] / 1e6, "eps_a_at_peak": sh["eps_axial_at_peak"],
+            "final_q_MPa": sh["final_q_Pa"] / 1e6, "final_eps_v": sh["final_eps_vol"],
+            "shear_steps": int(macro["step"].iloc[-1] - macro["step"].iloc[0]), "wall_s": wall}
+
+
+def seeds_main(args) -> None:
+    partial = OUT / "stage1_seeds.partial.csv"
+    done = pd.read_csv(partial) if partial.exists() else pd.DataFrame(columns=SEED_COLUMNS)
+    where = Path(args.scratch) if args.scratch else Path(tempfile.mkdtemp(prefix="liggchem-stage1-seeds-"))
+    OUT.mkdir(exist_ok=True)
+    for cell in args.cells:
+        for seed in args.seed_list:
+            for variant in args.variants:
+                if ((done["cell"] == cell) & (done["variant"] == variant) & (done["seed"] == seed)).any():
+                    continue
+                row = run_seed(cell, variant, seed, args.strain, where)
+                print(row, flush=True)
+                pd.DataFrame([row], columns=SEED_COLUMNS).to_csv(partial, mode="a", header=not partial.exists(),
+                                                                 index=False)
+                done = pd.read_csv(partial)
+    write_seed_table(done, args.strain)
+
+
+def write_seed_table(table: pd.DataFrame, strain: float) -> None:
+    """results/stage1_seeds.csv and .md: per seed, and per cell and variant the steps ratio against
+    ``current`` on the same seeds and whether the state is unchanged (porosity within 0.002 of the same
+    seed's current, peak q, final q and final eps_v within the current defaults' range over the seeds)."""
+    table = table.copy()
+    table["steps_ratio"] = np.nan
+    for (cell, seed), g in table.groupby(["cell", "seed"]):
+        ref = g[g["variant"] == "current"]
+        if len(ref):
+            table.loc[g.index, "steps_ratio"] = float(ref["steps"].iloc[0]) / g["steps"].astype(float)
+    table = table.sort_values(["cell", "variant", "seed"])
+    table.to_csv(OUT / "stage1_seeds.csv", index=False, float_format="%.6g")
+    lines = []
+    for (cell, variant), g in table.groupby(["cell", "variant"], sort=False):
+        cur = table[(table["cell"] == cell) & (table["variant"] == "current")]
+        seeds = g.merge(cur[["seed", "steps", "porosity"]], on="seed", suffixes=("", "_current"))
+        ok = {"porosity": bool((seeds["porosity"] - seeds["porosity_current"]).abs().max() <= 0.002)}
+        for c in ("peak_q_MPa", "final_q_MPa", "final_eps_v"):
+            ok[c] = bool(g[c].between(cur[c].min(), cur[c].max()).all())
+        lines.append(f"| {cell} | {variant} | {seeds['steps_current'].sum() / seeds['steps'].sum():.3g} | "
+                     f"{(seeds['porosity'] - seeds['porosity_current']).abs().max():.4f} | "
+                     + " | ".join("yes" if v else "no" for v in ok.values()) + " |")
+    head = (f"# Stage 1 on three seeds, end to end (`benchmarks/stage1.py --seeds`)\n\n{time.strftime('%Y-%m-%d')}, "
+            f"{platform.machine()}, 2 cores shared with other jobs (the steps are deterministic, the wall times "
+            f"are not), one run at a time; shear to {100 * strain:g} % axial strain. Variants (scene "
+            f"overrides): " + "; ".join(f"{k}: {' '.join(v) or 'the defaults'}" for k, v in SEED_VARIANTS.items())
+            + ". steps_ratio = current / variant on the same seed.\n\n")
+    summary = ["| cell | variant | steps ratio (sum over seeds) | largest porosity change | porosity within 0.002 | "
+               "peak q within current range | final q within current range | final eps_v within current range |",
+               "|---|---|---|---|---|---|---|---|", *lines, ""]
+    cols = ["cell", "variant", "seed", "converged", "steps", "steps_ratio", "porosity", "coordination",
+            "worst_wall_dev", "peak_q_MPa", "eps_a_at_peak", "final_q_MPa", "final_eps_v", "shear_steps", "wall_s"]
+    shown = table.astype(object).where(table.notna(), "")
+    (OUT / "stage1_seeds.md").write_text(head + "\n".join(summary) + "\n"
+                                         + "\n".join(markdown_rows(shown, cols, digits=4)) + "\n")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the current deck and rest_1e-3 only")
@@ -182,7 +295,21 @@ def main(argv=None) -> None:
     ap.add_argument("--table-only", action="store_true",
                     help="rewrite results/stage1.md from results/stage1.csv and the rows of an interrupted "
                          "run (results/stage1.partial.csv), running nothing")
+    ap.add_argument("--seed", type=int, default=SEEDS[0], help="the specimen seed of the stage-1-only variants")
+    ap.add_argument("--no-current", action="store_true", help="with --only: not the current deck (its steps "
+                    "are taken from results/stage1.csv)")
+    ap.add_argument("--parallel", type=int, default=2, help="variants run at a time")
+    ap.add_argument("--seeds", action="store_true", help="the scene options end to end on three seeds "
+                    "(results/stage1_seeds.md)")
+    ap.add_argument("--seed-list", type=int, nargs="+", default=list(SEEDS), help="with --seeds: the seeds")
+    ap.add_argument("--variants", nargs="+", default=list(SEED_VARIANTS), choices=list(SEED_VARIANTS),
+                    help="with --seeds: the variants")
+    ap.add_argument("--strain", type=float, default=0.05, help="with --seeds: the shear's axial strain")
+    ap.add_argument("--scratch", help="with --seeds: the run directories' parent (default: a new temporary one)")
     args = ap.parse_args(argv)
+    if args.seeds:
+        seeds_main(args)
+        return
     if args.table_only:
         parts = [pd.read_csv(f) for f in (OUT / "stage1.csv", OUT / "stage1.partial.csv") if f.exists()]
         table = pd.concat(parts, ignore_index=True).drop_duplicates(["cell", "variant"], keep="last")
@@ -193,21 +320,30 @@ def main(argv=None) -> None:
 
     cells = {k: v for k, v in {"1 MPa": ("paper_biaxial", 1e6), "100 kPa": ("micp_untreated_dense", 1e5)}.items()
              if k in args.cells}
-    kinds = ["current", "rest_1e-3"] if args.quick else [
-        "current", "rest_1e-3", "gain_0.09+rest_1e-3", "dense_generation", "viscous", "viscous+rest_1e-3",
-        "gentle_servo", "fast_approach", "growth", "fast_platens"]
+    kinds = ["current", "rest_1e-3"] if args.quick else list(KINDS)
     if args.only:
-        kinds = ["current", *[k for k in args.only if k != "current"]]
+        kinds = [*([] if args.no_current else ["current"]), *[k for k in args.only if k != "current"]]
+    unknown = [k for k in kinds if k not in KINDS and k not in SCENE_VARIANTS]
+    if unknown:
+        ap.error(f"unknown variant(s) {unknown}: {sorted(KINDS)} or {sorted(SCENE_VARIANTS)}")
     jobs = []
     with tempfile.TemporaryDirectory(prefix="liggchem-stage1-") as tmp:
         tmp = Path(tmp)
         for label, (scene, sigma0) in cells.items():
-            base = render(scene, tmp / f"{scene}-render", [])
-            dense = render(scene, tmp / f"{scene}-dense", ["cell.void_ratio=0.27"]) if "dense_generation" in kinds else None
+            seed = [f"cell.seed={args.seed}"]
+            base = render(scene, tmp / f"{scene}-render", seed)
+            dense = (render(scene, tmp / f"{scene}-dense", [*seed, "cell.void_ratio=0.27"])
+                     if "dense_generation" in kinds else None)
             for kind in kinds:
                 if kind == "fast_approach" and sigma0 >= 1e6:
                     continue
                 src = dense if kind == "dense_generation" else base
+                if kind in SCENE_VARIANTS:  # the scene options: the rendered deck as it is
+                    src = render(scene, tmp / f"{scene}-{kind}-render", [*seed, *SCENE_VARIANTS[kind]])
+                    solid = json.loads((src / "deck.json").read_text())["solid_area_m2"]
+                    jobs.append((label, scene, kind, build("current", src, tmp / f"{scene}-{kind}", sigma0,
+                                                           args.max_steps), sigma0, solid))
+                    continue
                 solid = json.loads((src / "deck.json").read_text())["solid_area_m2"]
                 d = build(kind, src, tmp / f"{scene}-{kind}", sigma0, args.max_steps)
                 jobs.append((label, scene, kind, d, sigma0, solid))
@@ -227,7 +363,7 @@ def main(argv=None) -> None:
             return row
 
         OUT.mkdir(exist_ok=True)
-        with ThreadPoolExecutor(2) as pool:
+        with ThreadPoolExecutor(args.parallel) as pool:
             rows = list(pool.map(one, jobs))
         partial.unlink(missing_ok=True)
     table = pd.DataFrame(rows, columns=COLUMNS)
