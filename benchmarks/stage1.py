@@ -22,16 +22,28 @@ Variants (all on the same generated specimen unless said):
 - ``fast_approach``: 10x wall speed until any wall feels 5 % of sigma0 (100 kPa only).
 - ``growth``: radius expansion with ``fix adapt ... atom diameter`` (the grains grow into a box
   sized for e = 0.21).
+- ``combined`` (scene options: e = 0.27, rest 1e-3 checked every 500 steps) and
+  ``combined+settle_N`` (and an integral term of N steps in the servo once every wall carries
+  0.9 sigma0, by ``fix_modify ... servo/ctrlParam``): ``--only combined+settle_250 --no-current``.
 
 Usage: python benchmarks/stage1.py [--quick] [--max-steps N]; writes results/stage1.md and .csv.
 
 ``--seeds``: the scene options that shorten stage 1, end to end (``liggchem.driver.run``, one run at
 a time) on seeds 12345, 22345 and 32345 of both cells, stage 1 and the shear to ``--strain``
 (default 5 %, past the peak): stage-1 steps, porosity, coordination, peak q, q and eps_v at the end,
-against the current defaults on the same seeds. Variants (scene overrides, ``SEED_VARIANTS``):
-``current`` (the defaults) and ``combined`` (dense generation e = 0.27, rest_ratio 1e-3 checked
-every 500 steps). Writes results/stage1_seeds.md and .csv; rows already in
-results/stage1_seeds.partial.csv are reused (an interrupted invocation continues).
+against the current defaults on the same seeds, and the specimen's shape change while it settles.
+Variants (scene overrides, ``SEED_VARIANTS``): ``current`` (the defaults), ``current_check1000``
+(the defaults checked every 1000 steps instead of 2000: the same criterion, only the engine's runs
+cut differently, a round-off perturbation that shows the chaotic spread of the prepared state on
+one seed), ``combined`` (dense
+generation e = 0.27, rest_ratio 1e-3 checked every 500 steps), ``rest_1e-3`` (the rest criterion
+alone) and ``e0.40+rest_1e-3`` (generation at e = 0.40 and the rest criterion). Writes
+results/stage1_seeds.md and .csv; rows already in results/stage1_seeds.partial.csv are reused (an
+interrupted invocation continues). Usage (issue 30's table, about 70 min on 2 shared cores):
+
+    python benchmarks/stage1.py --seeds --cells "1 MPa" --variants current current_check1000 combined \
+        rest_1e-3 e0.40+rest_1e-3
+    python benchmarks/stage1.py --seeds --cells "100 kPa" --variants current combined e0.40+rest_1e-3
 """
 
 from __future__ import annotations
@@ -118,6 +130,15 @@ def build(kind: str, src: Path, dst: Path, sigma0: float, max_steps: int) -> Pat
                 "run             500", 'if              "${lgc_near} > 0.5" then "jump SELF ladone"',
                 "next            a", "jump            SELF la", "label           ladone",
                 *[f"fix_modify      {w} servo/ctrlParam {1 / 30:.6g} 0 0" for w in WALLS]]
+    elif kind.startswith("settle_"):  # an integral term of N steps once every wall carries 0.9 sigma0
+        kp = float(re.search(r" kp ([0-9.e+-]+)", setup).group(1))
+        dt = float(re.search(r"timestep\s+([0-9.e+-]+)", setup).group(1))
+        ki = kp / (int(kind.split("_")[1]) * dt)
+        jam = "*".join(f"(v_s_{w}>{0.9 * sigma0:g})" for w in WALLS)
+        pre += [f"variable        lgc_jam equal {jam}", "variable        a loop 100000", "label           la",
+                f"run             {check}", 'if              "${lgc_jam} > 0.5" then "jump SELF ladone"',
+                "next            a", "jump            SELF la", "label           ladone",
+                *[f"fix_modify      {w} servo/ctrlParam {kp:g} {ki:.8g} 0" for w in WALLS]]
     elif kind == "fast_approach":
         hit = "+".join(f"(abs(v_s_{w})>{0.05 * sigma0:g})" for w in WALLS)
         pre += [*[f"fix_modify      {w} servo/vel_max {10 * vel:.6g}" for w in WALLS],
@@ -190,18 +211,45 @@ SEED_CELLS = {"1 MPa": "paper_biaxial", "100 kPa": "micp_untreated_dense"}
 SEED_VARIANTS = {
     "current": [],
     "combined": ["cell.void_ratio=0.27", "consolidation.rest_ratio=1e-3", "consolidation.check_every=500"],
-    "combined+settle": ["cell.void_ratio=0.27", "consolidation.rest_ratio=1e-3", "consolidation.check_every=500",
-                        "consolidation.settle_integral_steps=250"],
+    "current_check1000": ["consolidation.check_every=1000"],
+    "rest_1e-3": ["consolidation.rest_ratio=1e-3", "consolidation.check_every=500"],
+    "e0.40+rest_1e-3": ["cell.void_ratio=0.40", "consolidation.rest_ratio=1e-3", "consolidation.check_every=500"],
 }
+SETTLE_COMMIT = "ba45c16"
+"""The rows of the variant ``combined+settle`` (combined, and an integral term of 250 steps in the stage-1
+servo once every wall carries 0.9 sigma0) were measured at this commit, with the scene option
+``consolidation.settle_integral_steps = 250`` it had; the option was removed after them (it changes the
+prepared state). Its stage-1 part is reproduced by the stage-1-only variant ``combined+settle_N``."""
 SCENE_VARIANTS = {
-    "combined": SEED_VARIANTS["combined"],
-    **{f"combined+settle_{n}": [*SEED_VARIANTS["combined"], f"consolidation.settle_integral_steps={n}"]
-       for n in (250, 1000, 4000)},
+    "combined": (SEED_VARIANTS["combined"], "current"),
+    **{f"combined+settle_{n}": (SEED_VARIANTS["combined"], f"settle_{n}") for n in (250, 1000, 4000)},
 }
-"""Stage-1-only variants made by scene options (rendered with them, run as the rendered deck)."""
+"""Stage-1-only variants made by scene options: (overrides, the :func:`build` edit of their rendered deck)."""
 SEED_COLUMNS = ["cell", "scene", "variant", "seed", "converged", "steps", "porosity", "coordination",
-                "worst_wall_dev", "peak_q_MPa", "eps_a_at_peak", "final_q_MPa", "final_eps_v", "shear_steps",
+                "worst_wall_dev", "settle_eps_dev", "settle_eps_vol", "peak_q_MPa", "eps_a_at_peak", "final_q_MPa", "final_eps_v",
+                "peak_q_late_MPa", "q_3_5_MPa", "shear_steps",
                 "wall_s"]
+
+
+def settling_strain(stage1: pd.DataFrame, sigma0: float) -> tuple[float, float]:
+    """The specimen's shape change while it settles: (deviatoric, volumetric) strain from the first sample
+    at which every wall carries 0.9 sigma0 (the packing has jammed) to the end of stage 1,
+    ln(H/H_j) - ln(W/W_j) and ln(H/H_j) + ln(W/W_j) (negative deviatoric: flattened)."""
+    walls = stage1[[c for c in stage1.columns if c.startswith("sigma_")]].to_numpy()
+    jam = np.flatnonzero((walls > 0.9 * sigma0).all(axis=1))
+    if not len(jam):
+        return np.nan, np.nan
+    w, h = stage1["width_m"].to_numpy(), stage1["height_m"].to_numpy()
+    rh, rw = math.log(h[-1] / h[jam[0]]), math.log(w[-1] / w[jam[0]])
+    return rh - rw, rh + rw
+
+
+def shear_measures(macro: pd.DataFrame) -> tuple[float, float]:
+    """From the macro curve: the peak of q after 0.5 % axial strain (the platens' start leaves a transient
+    peak at 0.02 % in the 100 kPa cell) and the mean q over 3-5 % (MPa)."""
+    ea, q = macro["eps_axial"].to_numpy(), macro["q_Pa"].to_numpy() / 1e6
+    late, band = ea >= 0.005, (ea >= 0.03) & (ea <= 0.05)
+    return (float(q[late].max()) if late.any() else np.nan), (float(q[band].mean()) if band.any() else np.nan)
 
 
 def run_seed(cell: str, variant: str, seed: int, strain: float, where: Path) -> dict:
@@ -219,20 +267,23 @@ def run_seed(cell: str, variant: str, seed: int, strain: float, where: Path) -> 
     wall = time.monotonic() - t0
     s1 = pd.read_csv(run_dir / "consolidation.csv")
     sh = summary.shear
+    dev, vol = settling_strain(s1, scene.consolidation.stress)
     from liggchem.macro import read_macro_csv
 
     macro = read_macro_csv(run_dir / "macro.csv")
     return {"cell": cell, "scene": scene_name, "variant": variant, "seed": seed, "converged": summary.consolidated,
             "steps": summary.consolidation_steps, "porosity": summary.porosity_consolidated,
             "coordination": float(s1["coordination"].iloc[-1]), "worst_wall_dev": summary.stage1_worst_deviation,
+            "settle_eps_dev": dev, "settle_eps_vol": vol,
             "peak_q_MPa": sh["peak_q_Pa"] / 1e6, "eps_a_at_peak": sh["eps_axial_at_peak"],
             "final_q_MPa": sh["final_q_Pa"] / 1e6, "final_eps_v": sh["final_eps_vol"],
+            **dict(zip(("peak_q_late_MPa", "q_3_5_MPa"), shear_measures(macro))),
             "shear_steps": int(macro["step"].iloc[-1] - macro["step"].iloc[0]), "wall_s": wall}
 
 
 def seeds_main(args) -> None:
     partial = OUT / "stage1_seeds.partial.csv"
-    done = pd.read_csv(partial) if partial.exists() else pd.DataFrame(columns=SEED_COLUMNS)
+    done = (pd.read_csv(partial) if partial.exists() else pd.DataFrame()).reindex(columns=SEED_COLUMNS)
     where = Path(args.scratch) if args.scratch else Path(tempfile.mkdtemp(prefix="liggchem-stage1-seeds-"))
     OUT.mkdir(exist_ok=True)
     for cell in args.cells:
@@ -248,6 +299,10 @@ def seeds_main(args) -> None:
     write_seed_table(done, args.strain)
 
 
+STATE = ("peak_q_MPa", "peak_q_late_MPa", "final_q_MPa", "q_3_5_MPa", "final_eps_v")
+"""The shear measures a variant must keep within the current defaults' range over the seeds."""
+
+
 def write_seed_table(table: pd.DataFrame, strain: float) -> None:
     """results/stage1_seeds.csv and .md: per seed, and per cell and variant the steps ratio against
     ``current`` on the same seeds and whether the state is unchanged (porosity within 0.002 of the same
@@ -260,26 +315,40 @@ def write_seed_table(table: pd.DataFrame, strain: float) -> None:
             table.loc[g.index, "steps_ratio"] = float(ref["steps"].iloc[0]) / g["steps"].astype(float)
     table = table.sort_values(["cell", "variant", "seed"])
     table.to_csv(OUT / "stage1_seeds.csv", index=False, float_format="%.6g")
+
+    def span(x, scale=1.0, digits=3):
+        return f"{scale * x.min():.{digits}g} to {scale * x.max():.{digits}g}"
+
     lines = []
     for (cell, variant), g in table.groupby(["cell", "variant"], sort=False):
         cur = table[(table["cell"] == cell) & (table["variant"] == "current")]
-        seeds = g.merge(cur[["seed", "steps", "porosity"]], on="seed", suffixes=("", "_current"))
-        ok = {"porosity": bool((seeds["porosity"] - seeds["porosity_current"]).abs().max() <= 0.002)}
-        for c in ("peak_q_MPa", "final_q_MPa", "final_eps_v"):
-            ok[c] = bool(g[c].between(cur[c].min(), cur[c].max()).all())
-        lines.append(f"| {cell} | {variant} | {seeds['steps_current'].sum() / seeds['steps'].sum():.3g} | "
-                     f"{(seeds['porosity'] - seeds['porosity_current']).abs().max():.4f} | "
-                     + " | ".join("yes" if v else "no" for v in ok.values()) + " |")
+        seeds = g.merge(cur[["seed", "steps", "porosity", "coordination"]], on="seed", suffixes=("", "_cur"))
+        dpor = (seeds["porosity"] - seeds["porosity_cur"]).abs().max()
+        ok = [bool(dpor <= 0.002)] + [bool(g[c].between(cur[c].min(), cur[c].max()).all()) for c in STATE]
+        ratio = seeds["steps_cur"].sum() / seeds["steps"].sum() if len(seeds) else np.nan
+        lines.append(f"| {cell} | {variant} | {len(g)} | {int(g['steps'].min())}-{int(g['steps'].max())} | "
+                     f"{ratio:.2f} ({(seeds['steps_cur'] / seeds['steps']).min():.2f}) | {dpor:.4f} | "
+                     f"{span(g['coordination'])} | {span(g['peak_q_MPa'])} | {span(g['peak_q_late_MPa'])} | "
+                     f"{span(g['final_q_MPa'])} | {span(g['q_3_5_MPa'])} | {span(g['final_eps_v'], 100)} | "
+                     f"{span(g['settle_eps_dev'], 100, 2)} | "
+                     + " ".join("yes" if v else "NO" for v in ok) + " |")
     head = (f"# Stage 1 on three seeds, end to end (`benchmarks/stage1.py --seeds`)\n\n{time.strftime('%Y-%m-%d')}, "
             f"{platform.machine()}, 2 cores shared with other jobs (the steps are deterministic, the wall times "
-            f"are not), one run at a time; shear to {100 * strain:g} % axial strain. Variants (scene "
+            f"are not), one run at a time; shear to {100 * strain:g} % axial strain (past the peak). Variants (scene "
             f"overrides): " + "; ".join(f"{k}: {' '.join(v) or 'the defaults'}" for k, v in SEED_VARIANTS.items())
-            + ". steps_ratio = current / variant on the same seed.\n\n")
-    summary = ["| cell | variant | steps ratio (sum over seeds) | largest porosity change | porosity within 0.002 | "
-               "peak q within current range | final q within current range | final eps_v within current range |",
-               "|---|---|---|---|---|---|---|---|", *lines, ""]
+            + f"; combined+settle: combined and an integral term of 250 steps in the stage-1 servo once every wall "
+            f"carries 0.9 sigma0 (measured at commit {SETTLE_COMMIT} with its scene option "
+            "consolidation.settle_integral_steps = 250, removed since). steps_ratio = current / variant on the same "
+            "seed; settle_eps_dev: ln(H/H_j) - ln(W/W_j) from the first sample at which every wall carries 0.9 "
+            "sigma0 to the end of stage 1 (the shape change while the packing settles; negative: flattened).\n\n")
+    summary = ["| cell | variant | seeds | steps | steps ratio, sum over seeds (worst seed) | largest porosity "
+               "change | coordination | peak q (MPa) | peak q after 0.5 % | final q (MPa) | mean q 3-5 % | "
+               "final eps_v (%) | settle_eps_dev (%) | porosity within 0.002; " + ", ".join(STATE)
+               + " within current's range over the seeds |",
+               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", *lines, ""]
     cols = ["cell", "variant", "seed", "converged", "steps", "steps_ratio", "porosity", "coordination",
-            "worst_wall_dev", "peak_q_MPa", "eps_a_at_peak", "final_q_MPa", "final_eps_v", "shear_steps", "wall_s"]
+            "worst_wall_dev", "settle_eps_dev", "peak_q_MPa", "eps_a_at_peak", "peak_q_late_MPa", "final_q_MPa",
+            "q_3_5_MPa", "final_eps_v", "shear_steps", "wall_s"]
     shown = table.astype(object).where(table.notna(), "")
     (OUT / "stage1_seeds.md").write_text(head + "\n".join(summary) + "\n"
                                          + "\n".join(markdown_rows(shown, cols, digits=4)) + "\n")
@@ -295,7 +364,6 @@ def main(argv=None) -> None:
     ap.add_argument("--table-only", action="store_true",
                     help="rewrite results/stage1.md from results/stage1.csv and the rows of an interrupted "
                          "run (results/stage1.partial.csv), running nothing")
-    ap.add_argument("--seed", type=int, default=SEEDS[0], help="the specimen seed of the stage-1-only variants")
     ap.add_argument("--no-current", action="store_true", help="with --only: not the current deck (its steps "
                     "are taken from results/stage1.csv)")
     ap.add_argument("--parallel", type=int, default=2, help="variants run at a time")
@@ -323,14 +391,14 @@ def main(argv=None) -> None:
     kinds = ["current", "rest_1e-3"] if args.quick else list(KINDS)
     if args.only:
         kinds = [*([] if args.no_current else ["current"]), *[k for k in args.only if k != "current"]]
-    unknown = [k for k in kinds if k not in KINDS and k not in SCENE_VARIANTS]
+    unknown = [k for k in kinds if k not in KINDS and k not in SCENE_VARIANTS]  # (settle_N: on top of combined)
     if unknown:
         ap.error(f"unknown variant(s) {unknown}: {sorted(KINDS)} or {sorted(SCENE_VARIANTS)}")
     jobs = []
     with tempfile.TemporaryDirectory(prefix="liggchem-stage1-") as tmp:
         tmp = Path(tmp)
         for label, (scene, sigma0) in cells.items():
-            seed = [f"cell.seed={args.seed}"]
+            seed = [f"cell.seed={SEEDS[0]}"]
             base = render(scene, tmp / f"{scene}-render", seed)
             dense = (render(scene, tmp / f"{scene}-dense", [*seed, "cell.void_ratio=0.27"])
                      if "dense_generation" in kinds else None)
@@ -338,10 +406,11 @@ def main(argv=None) -> None:
                 if kind == "fast_approach" and sigma0 >= 1e6:
                     continue
                 src = dense if kind == "dense_generation" else base
-                if kind in SCENE_VARIANTS:  # the scene options: the rendered deck as it is
-                    src = render(scene, tmp / f"{scene}-{kind}-render", [*seed, *SCENE_VARIANTS[kind]])
+                if kind in SCENE_VARIANTS:  # the scene options, and the deck edit on top of them
+                    overrides, edit = SCENE_VARIANTS[kind]
+                    src = render(scene, tmp / f"{scene}-{kind}-render", [*seed, *overrides])
                     solid = json.loads((src / "deck.json").read_text())["solid_area_m2"]
-                    jobs.append((label, scene, kind, build("current", src, tmp / f"{scene}-{kind}", sigma0,
+                    jobs.append((label, scene, kind, build(edit, src, tmp / f"{scene}-{kind}", sigma0,
                                                            args.max_steps), sigma0, solid))
                     continue
                 solid = json.loads((src / "deck.json").read_text())["solid_area_m2"]

@@ -1,5 +1,4 @@
-"""Stage 1: the cache (a consolidated state reused by a later run with the same stage-1 input) and
-the settling integral (``consolidation.settle_integral_steps``)."""
+"""The stage-1 cache: a consolidated state reused by a later run with the same stage-1 input."""
 
 import h5py
 import numpy as np
@@ -15,9 +14,6 @@ from liggchem.liggghts.engine import Profile
 from liggchem.scene import derive, load
 from liggchem.pipeline.stage1 import Stage1Cache, group, key
 from liggchem.specimen import generate
-from liggchem import testtypes
-from liggchem.errors import SceneError
-from liggchem.liggghts import deck as dk
 
 MICP = small_scene_overrides(n=80, strain=0.004) + [
     "consolidation.stress=1e5", "shear.confining_stress=1e5", "consolidation.vel_max=0.05",
@@ -157,39 +153,3 @@ def test_a_one_session_model_starts_from_a_stored_restart_bit_for_bit(tmp_path):
     assert len(x) == len(y) and x["step"].tolist() == y["step"].tolist()
     dq = float((x["q_Pa"] - y["q_Pa"]).abs().max() / x["q_Pa"].abs().max())
     assert dq < 1e-3
-
-
-# -- the settling integral (consolidation.settle_integral_steps) -----------------------------------------------
-
-
-def _commands(text):
-    return [" ".join(line.split("#")[0].split()) for line in text.splitlines() if line.split("#")[0].strip()]
-
-
-@pytest.mark.parametrize("value", [-1, 1, 249])
-def test_a_settling_integral_time_below_the_shortest_measured_is_refused_naming_the_field(value):
-    with pytest.raises(SceneError, match=r"consolidation\.settle_integral_steps"):
-        load(None, ["cell.n_grains=60", f"consolidation.settle_integral_steps={value}"])
-
-
-@pytest.mark.parametrize("test", ["biaxial", "triaxial_3d"])
-def test_the_settling_integral_is_switched_on_once_every_wall_has_jammed_and_off_at_the_end(test):
-    base = ["cell.n_grains=60"] if test == "biaxial" else ["cell.n_grains=300", 'cell.test="triaxial_3d"',
-                                                           "cell.void_ratio=0.9"]
-    plain = _commands(testtypes.deck(load(None, base)).files[dk.CONSOLIDATE])
-    scene = load(None, base + ["consolidation.settle_integral_steps=1000", "consolidation.kp=0.8"])
-    c = _commands(testtypes.deck(scene).files[dk.CONSOLIDATE])
-    walls = {x.split()[1] for x in c if "servo/ctrlParam" in x}
-    assert len(walls) == (4 if test == "biaxial" else 6)
-    assert not any("servo/ctrlParam" in x for x in plain)  # the default deck has no integral
-    ki = 0.8 / (1000 * derive(scene).timestep)
-    on = [i for i, x in enumerate(c) if x.startswith("fix_modify") and x.split()[3:] != ["0.8", "0", "0"]]
-    off = [i for i, x in enumerate(c) if x.startswith("fix_modify") and x.split()[3:] == ["0.8", "0", "0"]]
-    assert len(on) == len(off) == len(walls)
-    for i in on:
-        assert c[i].split()[2] == "servo/ctrlParam" and float(c[i].split()[4]) == pytest.approx(ki, rel=1e-7)
-    jammed = next(x for x in c if x.startswith("variable jammed equal"))
-    assert jammed.count(f">{0.9 * scene.consolidation.stress}") == len(walls)
-    done = c.index("label consolidate_done")
-    assert c.index("label settle_start") < min(on) and max(on) < c.index("label consolidate_loop") < done < min(off)
-    assert c.index('if "${jammed} > 0.5" then "jump SELF settle_start"') < c.index("label settle_start")

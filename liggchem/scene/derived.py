@@ -210,13 +210,6 @@ def check_consolidation_servo(scene: "Scene", d: Derived) -> None:
                      f"kp = {c.kp:g}, e.g. vel_max 0.5 m/s per MPa of consolidation.stress")
 
 
-MIN_SETTLE_INTEGRAL_STEPS = 250
-"""Shortest integral time of the stage-1 servo's settling (consolidation.settle_integral_steps) accepted:
-the shortest measured (benchmarks/stage1.py, RESULTS.md section 8), 15x the P servo's own response
-time 1/g (16 steps at the loop gain 0.061 of the defaults). An integral switched on before the packing
-has jammed (every wall at 0.5 sigma0 instead of 0.9) locked a platen at 1.5 sigma0."""
-
-
 def check_consistency(scene: "Scene") -> Derived:
     """What the derived values imply (cell size, step counts, wall speeds), checked before anything
     runs, each refusal naming the field a user sets; returns the derived values.
@@ -227,7 +220,7 @@ def check_consistency(scene: "Scene") -> Derived:
     default), more than MAX_SHEAR_STEPS shear steps (named: shear.inertial_number, or
     shear.axial_strain_end, or the grain size when both are defaults), wall speeds at or above the
     neighbour-list limit skin / (2 dt), a stage-1 servo loop gain above MAX_CONSOLIDATION_LOOP_GAIN
-    (:func:`check_consolidation_servo`), a settling integral time below MIN_SETTLE_INTEGRAL_STEPS.
+    (:func:`check_consolidation_servo`).
     """
     test = test_type(scene)
     d = test.derive(scene)
@@ -265,11 +258,6 @@ def check_consistency(scene: "Scene") -> Derived:
         raise SceneError(field, value, f"a value for which the platens move below skin/(2 dt) = {limit:.4g} m/s "
                          f"(they would move at {platen:.4g} m/s: strain rate {d.strain_rate:.3g} 1/s times half "
                          f"the cell height {h_gen:.3g} m)")
-    settle = scene.consolidation.settle_integral_steps
-    if 0 < settle < MIN_SETTLE_INTEGRAL_STEPS:
-        raise SceneError("consolidation.settle_integral_steps", settle,
-                         f"0 (P servo only) or at least {MIN_SETTLE_INTEGRAL_STEPS} steps (the shortest integral "
-                         "time measured to settle the stage-1 walls; a shorter one nears the P servo's own response)")
     if scene.consolidation.check_every > scene.consolidation.max_steps:
         raise SceneError("consolidation.check_every", scene.consolidation.check_every,
                          f"a value <= consolidation.max_steps ({scene.consolidation.max_steps})")

@@ -190,10 +190,6 @@ class Consolidation(Section):
                            "(at most 1e12)")
     vel_max: float = Field(0.5, gt=0, description="largest servo wall speed (m/s)")
     kp: float = Field(1.0, gt=0, description="servo proportional gain (dimensionless)")
-    settle_integral_steps: int = Field(
-        0, ge=0, le=MAX_RUN_STEPS_FIELD, description="integral time of the stage-1 servo once every wall carries "
-        "0.9 sigma0 (steps; ki = kp / (settle_integral_steps * dt)): the walls follow the packing's creep without "
-        "the P servo's lag of a few per cent; 0 (the default): P only throughout; else at least 250")
 
 
 class Shear(Section):
