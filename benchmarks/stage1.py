@@ -38,12 +38,13 @@ cut differently, a round-off perturbation that shows the chaotic spread of the p
 one seed), ``combined`` (dense
 generation e = 0.27, rest_ratio 1e-3 checked every 500 steps), ``rest_1e-3`` (the rest criterion
 alone) and ``e0.40+rest_1e-3`` (generation at e = 0.40 and the rest criterion). Writes
-results/stage1_seeds.md and .csv; rows already in results/stage1_seeds.partial.csv are reused (an
-interrupted invocation continues). Usage (issue 30's table, about 70 min on 2 shared cores):
+results/stage1_seeds.md and .csv; the runs already in results/stage1_seeds.csv or in
+results/stage1_seeds.partial.csv (an interrupted invocation) are not run again (move the csv aside to
+measure anew). Usage (issue 30's table, about 70 min on 2 shared cores):
 
     python benchmarks/stage1.py --seeds --cells "1 MPa" --variants current current_check1000 combined \
         rest_1e-3 e0.40+rest_1e-3
-    python benchmarks/stage1.py --seeds --cells "100 kPa" --variants current combined e0.40+rest_1e-3
+    python benchmarks/stage1.py --seeds --cells "100 kPa" --variants current current_check1000 combined
 """
 
 from __future__ import annotations
@@ -226,9 +227,8 @@ SCENE_VARIANTS = {
 }
 """Stage-1-only variants made by scene options: (overrides, the :func:`build` edit of their rendered deck)."""
 SEED_COLUMNS = ["cell", "scene", "variant", "seed", "converged", "steps", "porosity", "coordination",
-                "worst_wall_dev", "settle_eps_dev", "settle_eps_vol", "peak_q_MPa", "eps_a_at_peak", "final_q_MPa", "final_eps_v",
-                "peak_q_late_MPa", "q_3_5_MPa", "shear_steps",
-                "wall_s"]
+                "worst_wall_dev", "settle_eps_dev", "settle_eps_vol", "peak_q_MPa", "eps_a_at_peak", "final_q_MPa",
+                "final_eps_v", "peak_q_late_MPa", "q_3_5_MPa", "shear_steps", "wall_s"]
 
 
 def settling_strain(stage1: pd.DataFrame, sigma0: float) -> tuple[float, float]:
@@ -283,7 +283,9 @@ def run_seed(cell: str, variant: str, seed: int, strain: float, where: Path) -> 
 
 def seeds_main(args) -> None:
     partial = OUT / "stage1_seeds.partial.csv"
-    done = (pd.read_csv(partial) if partial.exists() else pd.DataFrame()).reindex(columns=SEED_COLUMNS)
+    parts = [pd.read_csv(f) for f in (OUT / "stage1_seeds.csv", partial) if f.exists()]
+    done = (pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()).reindex(columns=SEED_COLUMNS)
+    done = done.drop_duplicates(["cell", "variant", "seed"], keep="last")
     where = Path(args.scratch) if args.scratch else Path(tempfile.mkdtemp(prefix="liggchem-stage1-seeds-"))
     OUT.mkdir(exist_ok=True)
     for cell in args.cells:
@@ -295,10 +297,13 @@ def seeds_main(args) -> None:
                 print(row, flush=True)
                 pd.DataFrame([row], columns=SEED_COLUMNS).to_csv(partial, mode="a", header=not partial.exists(),
                                                                  index=False)
-                done = pd.read_csv(partial)
+                done = pd.concat([done, pd.DataFrame([row], columns=SEED_COLUMNS)], ignore_index=True)
     write_seed_table(done, args.strain)
+    partial.unlink(missing_ok=True)
 
 
+DEFAULTS_ENSEMBLE = ("current", "current_check1000")
+ENSEMBLE_MEASURES = ("porosity", "coordination", "peak_q_late_MPa", "q_3_5_MPa", "final_q_MPa", "final_eps_v")
 STATE = ("peak_q_MPa", "peak_q_late_MPa", "final_q_MPa", "q_3_5_MPa", "final_eps_v")
 """The shear measures a variant must keep within the current defaults' range over the seeds."""
 
@@ -319,9 +324,10 @@ def write_seed_table(table: pd.DataFrame, strain: float) -> None:
     def span(x, scale=1.0, digits=3):
         return f"{scale * x.min():.{digits}g} to {scale * x.max():.{digits}g}"
 
-    lines = []
+    lines, zlines = [], []
     for (cell, variant), g in table.groupby(["cell", "variant"], sort=False):
         cur = table[(table["cell"] == cell) & (table["variant"] == "current")]
+        ens = table[(table["cell"] == cell) & table["variant"].isin(DEFAULTS_ENSEMBLE)]
         seeds = g.merge(cur[["seed", "steps", "porosity", "coordination"]], on="seed", suffixes=("", "_cur"))
         dpor = (seeds["porosity"] - seeds["porosity_cur"]).abs().max()
         ok = [bool(dpor <= 0.002)] + [bool(g[c].between(cur[c].min(), cur[c].max()).all()) for c in STATE]
@@ -332,6 +338,11 @@ def write_seed_table(table: pd.DataFrame, strain: float) -> None:
                      f"{span(g['final_q_MPa'])} | {span(g['q_3_5_MPa'])} | {span(g['final_eps_v'], 100)} | "
                      f"{span(g['settle_eps_dev'], 100, 2)} | "
                      + " ".join("yes" if v else "NO" for v in ok) + " |")
+        z = {c: (g[c].mean() - ens[c].mean()) / (ens[c].std() * math.sqrt(1 / len(g) + 1 / len(ens)))
+             for c in ENSEMBLE_MEASURES}
+        zlines.append(f"| {cell} | {variant} | {ratio:.2f} | " + " | ".join(
+            f"{g[c].mean():.4g} ({z[c]:+.1f})" for c in ENSEMBLE_MEASURES)
+            + f" | {max(abs(v) for v in z.values()):.1f} |")
     head = (f"# Stage 1 on three seeds, end to end (`benchmarks/stage1.py --seeds`)\n\n{time.strftime('%Y-%m-%d')}, "
             f"{platform.machine()}, 2 cores shared with other jobs (the steps are deterministic, the wall times "
             f"are not), one run at a time; shear to {100 * strain:g} % axial strain (past the peak). Variants (scene "
@@ -340,12 +351,21 @@ def write_seed_table(table: pd.DataFrame, strain: float) -> None:
             f"carries 0.9 sigma0 (measured at commit {SETTLE_COMMIT} with its scene option "
             "consolidation.settle_integral_steps = 250, removed since). steps_ratio = current / variant on the same "
             "seed; settle_eps_dev: ln(H/H_j) - ln(W/W_j) from the first sample at which every wall carries 0.9 "
-            "sigma0 to the end of stage 1 (the shape change while the packing settles; negative: flattened).\n\n")
-    summary = ["| cell | variant | seeds | steps | steps ratio, sum over seeds (worst seed) | largest porosity "
+            "sigma0 to the end of stage 1 (the shape change while the packing settles; negative: flattened); "
+            "peak_q_late: the peak after 0.5 % axial strain; q_3_5: the mean q over 3-5 %.\n\n")
+    summary = ["## Against the defaults' ensemble\n",
+               f"The mean over the seeds of each measure, and in brackets z = (mean - mean of the defaults' "
+               f"ensemble) / (its standard deviation * sqrt(1/n + 1/n_ensemble)); the ensemble: the runs of "
+               f"{' and '.join(DEFAULTS_ENSEMBLE)} (the defaults, and the defaults cut into other runs: a "
+               "round-off perturbation). |z| of 3 or more is a change beyond the chaotic scatter.\n",
+               "| cell | variant | fewer steps | " + " | ".join(ENSEMBLE_MEASURES) + " | largest abs(z) |",
+               "|---|---|---|" + "---|" * len(ENSEMBLE_MEASURES) + "---|", *zlines, "",
+               "## Against the defaults on the same seeds (issue 30's criterion)\n",
+               "| cell | variant | seeds | steps | steps ratio, sum over seeds (worst seed) | largest porosity "
                "change | coordination | peak q (MPa) | peak q after 0.5 % | final q (MPa) | mean q 3-5 % | "
                "final eps_v (%) | settle_eps_dev (%) | porosity within 0.002; " + ", ".join(STATE)
                + " within current's range over the seeds |",
-               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", *lines, ""]
+               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", *lines, "", "## Every run\n"]
     cols = ["cell", "variant", "seed", "converged", "steps", "steps_ratio", "porosity", "coordination",
             "worst_wall_dev", "settle_eps_dev", "peak_q_MPa", "eps_a_at_peak", "peak_q_late_MPa", "final_q_MPa",
             "q_3_5_MPa", "final_eps_v", "shear_steps", "wall_s"]
