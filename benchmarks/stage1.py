@@ -480,7 +480,10 @@ def write_table(table: pd.DataFrame, max_steps: int) -> None:
             f"{platform.processor() or 'cpu'}, 2 cores shared with other jobs (the steps are deterministic, "
             f"the wall times are not), two variants at a time; seed 12345 of each scene; a variant that has "
             f"not converged after {max_steps} steps is stopped (converged False). steps_ratio = current / "
-            f"variant (above 1: fewer steps); approach_steps: steps until the first wall reached 0.9 sigma0.\n\n")
+            f"variant (above 1: fewer steps); approach_steps: steps until the first wall reached 0.9 sigma0. "
+            f"Rows from several invocations (`--only` merges into the previous table): the current rows are of "
+            f"2026-12-16 (seed 12345's current deck at 1 MPa: 82,000 steps then, 80,000 on 2026-12-25, "
+            f"results/stage1_seeds.md), the combined rows of 2026-12-25.\n\n")
     cols = ["cell", "variant", "converged", "steps", "steps_ratio", "approach_steps", "porosity", "coordination",
             "worst_wall_dev", "v_rms", "wall_s", "note"]
     shown = table.copy()
