@@ -13,7 +13,7 @@ from liggchem.experiments import SETS, STAGE1_CACHE, markdown, run_set
 from liggchem.pipeline.stage1 import group as stage1_group
 from liggchem.scene import load
 
-TINY = ["cell.n_grains=80", "shear.axial_strain_end=0.006", "shear.chunk_steps=500",
+TINY = ["cell.n_grains=80", "shear.axial_strain_end=0.004", "shear.chunk_steps=500",
         "numerics.n_classes=4", "output.plots=false", "consolidation.check_every=1000", "consolidation.rest_ratio=1e-3"]
 
 
