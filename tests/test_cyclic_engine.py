@@ -25,6 +25,7 @@ import pytest
 import liggchem as lc
 from conftest import kill_run, needs_liggghts
 from liggchem import checkpoints as ckpt
+from liggchem.chemistry.micp.model import NoBondsWarning
 
 pytestmark = [pytest.mark.engine, pytest.mark.slow, needs_liggghts]
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,7 +104,8 @@ def test_an_micp_cemented_cell_outlasts_the_uncemented_one_at_the_same_csr(tmp_p
     chemistry model: docs/cyclic.md); cemented (3.5 d at 10 mM/h) it stays far from it (r_u < 0.05 in 10
     cycles up to CSR 0.3 on two seeds: benchmarks/results/cyclic_csr.md)."""
     values = {**SMALL, "cell.test": "cyclic", "cyclic.csr": 0.1, "cyclic.inertial_number": 1e-4}
-    bare = _run(tmp_path_factory, cache, "micp_untreated_loose", {**values, "cyclic.max_cycles": 3}, "bare")
+    with pytest.warns(NoBondsWarning, match="no calcite"):  # the untreated scene says it is untreated
+        bare = _run(tmp_path_factory, cache, "micp_untreated_loose", {**values, "cyclic.max_cycles": 3}, "bare")
     treated = _run(tmp_path_factory, cache, "micp_treated_loose", {**values, "cyclic.max_cycles": 3}, "treated")
     assert bare.summary["liquefied"] == 1 and bare.summary["N_L"] <= 2
     assert treated.summary["liquefied"] == 0 and treated.table["r_u_max"].max() < 0.5
