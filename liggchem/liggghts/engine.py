@@ -131,6 +131,10 @@ class Engine:
     """MPI ranks the engine runs on, from its ``N by M by K MPI processor grid`` line (printed when it
     reads a data or restart file; None before), whatever launched it (``engine.np``, or ``srun`` in a
     job script's engine command)."""
+    defined: set[str] = field(default_factory=set)
+    """Names (computes, fixes) a caller defined in this engine session for good and records here, so that
+    it defines them once: stock 3.8.0 can crash when a compute is removed and defined again (the probe's
+    rest measures in a dissolution session)."""
 
     def __post_init__(self):
         self._proc: subprocess.Popen | None = None

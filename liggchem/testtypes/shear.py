@@ -43,7 +43,6 @@ import dataclasses
 import json
 import math
 import time
-import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -429,11 +428,6 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
 # -- probes at chosen strains (probe.at) -------------------------------------------------------------
 
 
-_PROBING_ENGINES: dict[int, weakref.ref] = {}
-"""The engine sessions that have the probe's rest measures defined (:func:`probe_instant`): id -> a weak
-reference (an Engine is not hashable; the reference tells a live session from a new one at the same id)."""
-
-
 def probe_strains(scene) -> list[float]:
     """The sorted axial strains of ``probe.at`` (empty without it)."""
     p = scene.test_params
@@ -455,11 +449,10 @@ def probe_instant(s: Session, st: ShearState, q_loading: float, instants: list[f
     dbar = scene.cell.mean_diameter
     force_ref = sigma_ref * cell.grain_length(scene) * dbar
     gamma = p.damping * float(units.sphere_mass(dbar, scene.cell.density))
-    known = _PROBING_ENGINES.get(id(s.engine))
-    define = known is None or known() is not s.engine  # the rest measures, once per engine session
+    define = engine_probe.REST_COMPUTE not in s.engine.defined  # the rest measures, once per engine session
     s.engine.batch(engine_probe.shear_hold_commands(cell.walls, scene.cell.density, sigma_ref, force_ref, gamma,
                                                     p.check_every, define), chunk=label)
-    _PROBING_ENGINES[id(s.engine)] = weakref.ref(s.engine)
+    s.engine.defined.add(engine_probe.REST_COMPUTE)
     plan = probemod.probes(dim)
     pst = probemod.ProbeState(step=st.step, setup=True, dt=st.dt, sigma_ref=sigma_ref)
     s.progress.say(f"{label}: walls held, {2 * 2 * len(plan)} probes", force=True, kind="stage", stage="probe")
