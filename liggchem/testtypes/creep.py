@@ -78,9 +78,7 @@ COLUMNS = ["index", "t_chem_s", "dt_chem_s", "dt_tolerance_s", "change", "eps_a"
            "step", "wall_s"]
 """creep.csv and results.h5 /creep, one row per chemical step (row 0: the loaded state at t = 0)."""
 PROBE_AT = probemod.AT_TABLE
-PROBE_AT_CSV = probemod.AT_CSV
 PROBE_ROWS = probemod.TABLE
-PROBE_ROWS_CSV = f"{probemod.TABLE}.csv"
 PROBE_AT_COLUMNS = ("instant", "creep_index", "t_chem_s", "eps_a", "void_ratio", "porosity", "mean_phi", "mean_xi",
                     "coordination", "sigma_v_Pa", "sigma_h_Pa", "rho_bulk_kg_m3", "G0_Pa", "E0_Pa", "M0_Pa",
                     "M0_lateral_Pa", "nu0", "Vs_m_s", "Vp_m_s", "G_xz_Pa", "G_yz_Pa", "G_xy_Pa", "G0_second_Pa",
@@ -306,7 +304,7 @@ def run(s: Session, st: CreepState) -> None:
         s.progress.say(f"creep: {cr.duration:.4g} s of chemical time, tolerance {cr.tolerance:g} per step",
                        force=True, kind="stage", stage="creep")
     end = cr.duration * (1.0 - 1e-12)
-    instants = probe_times(scene)
+    instants = probemod.at_values(scene)
     if due(instants, st, cr.duration):  # probe.at lists 0: the loaded state (row 0)
         data = probe_instant(s, st, last_creep_row(s), instants)
     while st.t_chem < end and st.n_chem < cr.max_chem_steps:
@@ -370,12 +368,6 @@ def run(s: Session, st: CreepState) -> None:
 
 
 # -- probes at chemical times (probe.at) ----------------------------------------------------------------
-
-
-def probe_times(scene) -> list[float]:
-    """The sorted chemical times of ``probe.at`` (empty without it)."""
-    p = scene.test_params
-    return sorted(float(t) for t in p.at) if p is not None and getattr(p, "at", None) else []
 
 
 def due(instants: list[float], st: CreepState, duration: float) -> bool:
@@ -532,8 +524,7 @@ def checkpoint(s: Session, st: CreepState) -> Manifest:
     csv = run_dir / CREEP_CSV
     meta = {"creep": st.to_dict(), "results_rows": s.results.table_lengths(),
             "creep_csv_bytes": csv.stat().st_size if csv.exists() else 0,
-            "probe_csv_bytes": {name: (run_dir / name).stat().st_size if (run_dir / name).exists() else 0
-                                for name in (PROBE_AT_CSV, PROBE_ROWS_CSV)}, "chemistry_model": s.chem.name,
+            "probe_csv_bytes": probemod.csv_sizes(run_dir), "chemistry_model": s.chem.name,
             "scene_name": s.scene.name, "liggchem_version": __version__, "contact_keywords": s.contact_keywords}
     # the contacts at rest the next chemical step starts from: after read_restart the engine cannot dump
     # them before a run (3.8.0 segfaults), so the resume reads this copy. It is written before the
@@ -626,7 +617,7 @@ class CreepStage(Stage):
                 raise SceneError(f"shear.{name}", value, f"no value with cell.test = '{test.name}' (a shear input; "
                                  "the oedometer's second stage is set in [creep]: vertical_stress, duration, "
                                  "tolerance, ...)")
-        at = probe_times(scene)
+        at = probemod.at_values(scene)
         duration = scene.creep_params.duration
         if at and at[-1] > duration * (1.0 + 1e-12):
             raise SceneError("probe.at", list(scene.test_params.at), f"chemical times between 0 and creep.duration = "

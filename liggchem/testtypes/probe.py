@@ -553,6 +553,22 @@ AT_ROW_COLUMNS = ("instant", *COLUMNS)
 """The columns of the probes' rows of a run with ``probe.at`` (``/probe``, ``probe.csv``): each with its instant."""
 
 
+TABLE_CSV = f"{TABLE}.csv"
+
+
+def at_values(scene) -> list[float]:
+    """The sorted instants of ``probe.at`` (a shear's axial strains, an oedometer's chemical times; empty
+    without it)."""
+    p = scene.test_params
+    return sorted(float(v) for v in p.at) if p is not None and getattr(p, "at", None) else []
+
+
+def csv_sizes(run_dir: Path) -> dict[str, int]:
+    """The bytes of the probe tables' CSV files (0 for a file not written yet): what a checkpoint records
+    and a resume cuts them back to."""
+    return {name: (run_dir / name).stat().st_size if (run_dir / name).exists() else 0 for name in (AT_CSV, TABLE_CSV)}
+
+
 def write_instant(s, instant: int, rows: list[dict[str, Any]], row: dict[str, Any], columns: tuple[str, ...]) -> None:
     """An instant of ``probe.at``: its probes' ``rows`` and its summary ``row`` (of ``columns``) in one unit
     (a signal finds both or neither: a resume probes the instant again), published once."""

@@ -82,9 +82,7 @@ ATOM_DUMP_DIR = "dumps"
 SNAPSHOT_CONTACT_KEYWORDS = "pos id force_normal force_tangential delta"
 """The contact compute a run defines for the user's grain snapshots alone (output.atoms_every)."""
 PROBE_AT = probemod.AT_TABLE
-PROBE_AT_CSV = probemod.AT_CSV
 PROBE_ROWS = probemod.TABLE
-PROBE_ROWS_CSV = f"{probemod.TABLE}.csv"
 PROBE_AT_COLUMNS = ("instant", "eps_axial_at", "eps_axial", "eps_vol", "porosity", "void_ratio", "coordination",
                     "sigma1_Pa", "sigma2_Pa", "sigma3_Pa", "q_Pa", "q_loading_Pa", "time_mech_s", "time_chem_s",
                     "mean_phi", "mean_xi", "rho_bulk_kg_m3", "G0_Pa", "E0_Pa", "M0_Pa", "M0_lateral_Pa", "nu0",
@@ -305,7 +303,7 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
     step_wall0 = st.step
     monitor = Monitor(s)
     _, lateral_print, _ = lateral_protocol(s.test.dim)
-    instants = probe_strains(scene)
+    instants = probemod.at_values(scene)
     strain_rate = s.derived.strain_rate  # the platens close at it: eps_a = strain_rate time_mech
     q_loading = float("nan")  # q of the last sample (a chunk cut for a probe may end before its first)
     if st.chunks_done == 0:
@@ -426,12 +424,6 @@ def shear(s: Session, seed: dict[str, float] | None = None) -> None:
 
 
 # -- probes at chosen strains (probe.at) -------------------------------------------------------------
-
-
-def probe_strains(scene) -> list[float]:
-    """The sorted axial strains of ``probe.at`` (empty without it)."""
-    p = scene.test_params
-    return sorted(float(e) for e in p.at) if p is not None and getattr(p, "at", None) else []
 
 
 def probe_instant(s: Session, st: ShearState, q_loading: float, instants: list[float]) -> None:
@@ -660,8 +652,7 @@ def checkpoint(s: Session, label: str) -> Manifest:
     macro_csv = run_dir / "macro.csv"
     meta = {"driver": st.to_dict(), "results_rows": s.results.table_lengths(),
             "macro_csv_bytes": macro_csv.stat().st_size if macro_csv.exists() else 0,
-            "probe_csv_bytes": {name: (run_dir / name).stat().st_size if (run_dir / name).exists() else 0
-                                for name in (PROBE_AT_CSV, PROBE_ROWS_CSV)},
+            "probe_csv_bytes": probemod.csv_sizes(run_dir),
             "chemistry_model": s.chem.name, "scene_name": s.scene.name, "liggchem_version": __version__,
             "contact_keywords": s.contact_keywords}
     manifest = ckpt.write(run_dir, index, st.step, meta, s.chem.get_state())
@@ -736,7 +727,7 @@ class ShearStage(Stage):
             raise SceneError("shear.intermediate_stress", scene.shear.intermediate_stress,
                              f"no value with cell.test = '{test.name}' (a 3D input: set cell.test to a test type of "
                              f"the 3D cuboid, {testtypes.of_dim(3)})")
-        at = probe_strains(scene)
+        at = probemod.at_values(scene)
         end = scene.shear.axial_strain_end
         if at and (at[0] <= 0 or at[-1] > end * (1.0 + 1e-12)):
             raise SceneError("probe.at", list(scene.test_params.at), f"axial strains of the shear (fractions, as "
